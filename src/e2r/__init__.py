@@ -1,0 +1,33 @@
+"""e2r: diverse open-loop grasping repertoires in PyBullet with E2R and its baselines.
+
+Importing ``e2r`` does not import pybullet; the simulator is loaded when a task is first evaluated.
+"""
+
+from __future__ import annotations
+
+from e2r.errors import E2RError
+from e2r.outcome import DESCRIPTORS, ELIGIBILITY, Outcomes
+from e2r.registry import OBJECTS, ROBOTS, get_object, get_robot
+from e2r.specs import ObjectSpec, RobotSpec, SceneSpec, SimConfig, SuccessCriteria
+from e2r.task import GraspTask, make_task
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DESCRIPTORS",
+    "ELIGIBILITY",
+    "E2RError",
+    "GraspTask",
+    "OBJECTS",
+    "ObjectSpec",
+    "Outcomes",
+    "ROBOTS",
+    "RobotSpec",
+    "SceneSpec",
+    "SimConfig",
+    "SuccessCriteria",
+    "get_object",
+    "get_robot",
+    "make_task",
+    "__version__",
+]

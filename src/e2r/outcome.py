@@ -1,0 +1,145 @@
+"""Outcome of a batch of rollouts, as numpy arrays. Pure numpy (no simulator import).
+
+Descriptors (world frame, metres; quaternions (x, y, z, w) with the sign fixed by
+:func:`canonical_quaternion`):
+
+==== ============================================ =========  ==================================
+name content                                      shape      eligible when (see ``ELIGIBILITY``)
+==== ============================================ =========  ==================================
+b1   object position (centre of mass) at T         (n, 3)     every valid rollout
+b2   end-effector position at t_touch              (n, 3)     success
+b3   end-effector orientation at t_touch           (n, 4)     success
+b4   end-effector position at T/2                  (n, 3)     touched
+b5   end-effector orientation at T/2               (n, 4)     touched
+==== ============================================ =========  ==================================
+
+Ineligible descriptor rows are NaN. The eligibility convention is NSMBS's and lives in
+:data:`ELIGIBILITY` only, so that it can be changed in one place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+DESCRIPTORS: dict[str, int] = {"b1": 3, "b2": 3, "b3": 4, "b4": 3, "b5": 4}
+"""Descriptor name -> dimension."""
+
+ELIGIBILITY: dict[str, str] = {"b1": "valid", "b2": "success", "b3": "success", "b4": "touched", "b5": "touched"}
+"""Descriptor name -> the outcome flag that makes it defined (NSMBS convention)."""
+
+
+def canonical_quaternion(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) in (x, y, z, w) with w >= 0 (and, if w == 0, the first non-zero of
+    x, y, z positive), so that q and -q map to one value."""
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    # order of precedence for the sign: w, then x, y, z
+    keys = q[..., [3, 0, 1, 2]]
+    first = np.argmax(keys != 0.0, axis=-1)
+    lead = np.take_along_axis(keys, first[..., None], axis=-1)
+    return np.where(lead < 0.0, -q, q)
+
+
+@dataclass
+class Outcomes:
+    """Outcome of ``n`` rollouts. Arrays are indexed by rollout; see the module docstring.
+
+    ``t_touch`` and ``t_close`` are control steps (-1 when the object was never touched);
+    ``contact_point`` (n, 3) is the first gripper-object contact point in the object's frame (m);
+    ``ee_path`` (n, T, 3) float32 holds the end-effector position at every control step up to and
+    including t_touch (the whole episode when never touched), NaN afterwards;
+    ``lift`` (n,) is the object's height above its resting height at T (m).
+    """
+
+    valid: np.ndarray
+    success: np.ndarray
+    touched: np.ndarray
+    t_touch: np.ndarray
+    t_close: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    b3: np.ndarray
+    b4: np.ndarray
+    b5: np.ndarray
+    contact_point: np.ndarray
+    ee_path: np.ndarray
+    table_contact: np.ndarray
+    self_collision: np.ndarray
+    lift: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.valid.shape[0])
+
+    @property
+    def eligible(self) -> dict[str, np.ndarray]:
+        """Descriptor name -> (n,) bool mask of the rollouts where it is defined."""
+        return eligibility(self.valid, self.touched, self.success)
+
+    def descriptors(self) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name) for name in DESCRIPTORS}
+
+    def __getitem__(self, idx) -> "Outcomes":
+        """Rows ``idx`` (an int, slice, index array or mask) as a new Outcomes."""
+        if isinstance(idx, (int, np.integer)):
+            idx = [int(idx)]
+        return Outcomes(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+    @staticmethod
+    def concatenate(parts: list["Outcomes"]) -> "Outcomes":
+        return Outcomes(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Outcomes)})
+
+    def row(self, i: int) -> dict:
+        """JSON-ready summary of rollout ``i`` (what ``e2r rollout`` prints)."""
+        out: dict = {
+            "valid": bool(self.valid[i]),
+            "success": bool(self.success[i]),
+            "touched": bool(self.touched[i]),
+            "t_touch": int(self.t_touch[i]) if self.t_touch[i] >= 0 else None,
+        }
+        for name in DESCRIPTORS:
+            v = getattr(self, name)[i]
+            out[name] = None if np.isnan(v).any() else [float(x) for x in v]
+        return out
+
+
+def eligibility(valid: np.ndarray, touched: np.ndarray, success: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-descriptor eligibility masks from the outcome flags, following :data:`ELIGIBILITY`."""
+    valid = np.asarray(valid, dtype=bool)
+    flags = {
+        "valid": valid,
+        "touched": valid & np.asarray(touched, dtype=bool),
+        "success": valid & np.asarray(success, dtype=bool),
+    }
+    return {name: flags[flag] for name, flag in ELIGIBILITY.items()}
+
+
+def empty_outcomes(n: int, episode_steps: int) -> Outcomes:
+    """Outcomes of ``n`` rollouts, all invalid and NaN, to be filled in."""
+    nan3 = np.full((n, 3), np.nan)
+    nan4 = np.full((n, 4), np.nan)
+    return Outcomes(
+        valid=np.zeros(n, bool),
+        success=np.zeros(n, bool),
+        touched=np.zeros(n, bool),
+        t_touch=np.full(n, -1, np.int64),
+        t_close=np.full(n, -1, np.int64),
+        b1=nan3.copy(),
+        b2=nan3.copy(),
+        b3=nan4.copy(),
+        b4=nan3.copy(),
+        b5=nan4.copy(),
+        contact_point=nan3.copy(),
+        ee_path=np.full((n, episode_steps, 3), np.nan, np.float32),
+        table_contact=np.zeros(n, bool),
+        self_collision=np.zeros(n, bool),
+        lift=np.full(n, np.nan),
+    )
+
+
+def apply_eligibility(out: Outcomes) -> Outcomes:
+    """Set every ineligible descriptor row to NaN (in place) and return ``out``."""
+    for name, mask in out.eligible.items():
+        getattr(out, name)[~mask] = np.nan
+    return out

@@ -1,0 +1,438 @@
+"""PyBullet world: built and settled once per process, then every rollout restores that state.
+
+This is the only module (with :mod:`e2r.task`) that imports pybullet. A :class:`World` owns one
+DIRECT physics client. Its scene: a plane (the floor), a fixed table, one object resting on the
+table, one fixed-base robot standing at its initial configuration away from the object.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from e2r._pybullet import pb
+from e2r.controller import controller_for
+from e2r.errors import AssetError
+from e2r.outcome import Outcomes, apply_eligibility, canonical_quaternion, empty_outcomes
+from e2r.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
+
+log = logging.getLogger(__name__)
+
+SELF_COLLISION_DEPTH = 1e-3
+"""m: robot link pairs penetrating deeper than this count as a self-collision."""
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """Facts measured once when the world is built (metres, world frame)."""
+
+    rest_position: tuple[float, float, float]
+    rest_orientation: tuple[float, float, float, float]
+    settle_drift: float
+    """m: distance between the spawn pose and the settled pose of the object's centre."""
+    settle_speed: float
+    table_top_z: float
+
+
+class World:
+    """One physics client holding the scene for ``robot`` and ``obj``.
+
+    Build it once per process; :meth:`evaluate` then runs any number of rollouts, each starting from
+    ``restoreState`` of the settled scene.
+    """
+
+    def __init__(self, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig | None = None) -> None:
+        self.robot_spec = robot
+        self.object_spec = obj
+        self.sim = sim or SimConfig()
+        self.controller = controller_for(robot, self.sim)
+        self.cid = pb.connect(pb.DIRECT)
+        try:
+            self._build()
+        except Exception:
+            pb.disconnect(self.cid)
+            raise
+
+    # ------------------------------------------------------------------------------------------
+    # building
+    def _build(self) -> None:
+        c, r, s = self.cid, self.robot_spec, self.sim
+        pb.resetSimulation(physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=s.time_step,
+            numSolverIterations=s.solver_iterations,
+            numSubSteps=0,
+            deterministicOverlappingPairs=s.deterministic_overlapping_pairs,
+            physicsClientId=c,
+        )
+        pb.setGravity(*s.gravity, physicsClientId=c)
+        scene = r.scene
+        plane_path = resolve_model("pybullet_data", "plane.urdf")
+        self.plane = pb.loadURDF(str(plane_path), [0, 0, scene.floor_z], useFixedBase=True, physicsClientId=c)
+        self.table = self._make_table()
+        self.robot = self._load_robot()
+        self.obj = self._load_object()
+        self._setup_robot()
+        self._settle()
+        self._state = pb.saveState(physicsClientId=c)
+
+    def _make_table(self) -> int:
+        c, sc = self.cid, self.robot_spec.scene
+        hx, hy = sc.table_half_extents
+        ht = sc.table_thickness / 2.0
+        top_center_z = sc.top_z - ht
+        leg_h = (top_center_z - ht - sc.floor_z) / 2.0
+        color = [0.55, 0.4, 0.25, 1.0]
+        top_col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[hx, hy, ht], physicsClientId=c)
+        top_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[hx, hy, ht], rgbaColor=color, physicsClientId=c)
+        legs = []
+        if leg_h > 0:
+            w = sc.leg_half_width
+            leg_col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[w, w, leg_h], physicsClientId=c)
+            leg_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[w, w, leg_h], rgbaColor=color, physicsClientId=c)
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    legs.append(((sx * (hx - w), sy * (hy - w), -ht - leg_h), leg_col, leg_vis))
+        body = pb.createMultiBody(
+            baseMass=0,
+            baseCollisionShapeIndex=top_col,
+            baseVisualShapeIndex=top_vis,
+            basePosition=[sc.table_center_xy[0], sc.table_center_xy[1], top_center_z],
+            linkMasses=[0] * len(legs),
+            linkCollisionShapeIndices=[leg[1] for leg in legs],
+            linkVisualShapeIndices=[leg[2] for leg in legs],
+            linkPositions=[leg[0] for leg in legs],
+            linkOrientations=[[0, 0, 0, 1]] * len(legs),
+            linkInertialFramePositions=[[0, 0, 0]] * len(legs),
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * len(legs),
+            linkParentIndices=[0] * len(legs),
+            linkJointTypes=[pb.JOINT_FIXED] * len(legs),
+            linkJointAxis=[[0, 0, 1]] * len(legs),
+            physicsClientId=c,
+        )
+        for link in range(-1, len(legs)):
+            pb.changeDynamics(body, link, lateralFriction=sc.table_friction, physicsClientId=c)
+        return body
+
+    def _load_robot(self) -> int:
+        c, r = self.cid, self.robot_spec
+        path = resolve_model(r.root, r.model)
+        try:
+            if path.suffix.lower() == ".sdf":
+                bodies = pb.loadSDF(str(path), physicsClientId=c)
+                if not bodies:
+                    raise pb.error("no body in SDF")
+                body = bodies[0]
+            else:
+                flags = 0
+                for name in r.load_flags:
+                    if not hasattr(pb, name):
+                        raise AssetError(f"robot spec {r.name!r}: unknown pybullet flag {name!r} in 'load_flags'")
+                    flags |= getattr(pb, name)
+                body = pb.loadURDF(str(path), useFixedBase=True, flags=flags, physicsClientId=c)
+        except pb.error as exc:
+            raise AssetError(f"cannot load robot model {path}: {exc} (is it a valid URDF/SDF?)") from None
+        pb.resetBasePositionAndOrientation(body, r.base_position, r.base_orientation, physicsClientId=c)
+        if pb.getDynamicsInfo(body, -1, physicsClientId=c)[0] > 0:  # SDF with a free base: pin it
+            pb.createConstraint(body, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], r.base_position,
+                                childFrameOrientation=r.base_orientation, physicsClientId=c)
+        n = pb.getNumJoints(body, physicsClientId=c)
+        used = list(r.arm_joints) + list(r.gripper_joints) + [j for j, _ in r.held_joints]
+        for j in used + [r.ee_link] + list(r.touch_links):
+            if not -1 <= j < n:
+                raise AssetError(f"robot spec {r.name!r}: joint/link id {j} does not exist in {path} ({n} joints)")
+        self.n_links = n
+        return body
+
+    def _load_object(self) -> int:
+        c, o, sc = self.cid, self.object_spec, self.robot_spec.scene
+        path = resolve_model(o.root, o.model)
+        flags = pb.URDF_USE_INERTIA_FROM_FILE if o.use_inertia_from_file else 0
+        pos = [sc.object_xy[0], sc.object_xy[1], sc.top_z + o.spawn_height]
+        orn = pb.getQuaternionFromEuler([0, 0, o.yaw])
+        try:
+            body = pb.loadURDF(str(path), pos, orn, flags=flags, globalScaling=o.global_scaling, physicsClientId=c)
+        except pb.error as exc:
+            raise AssetError(f"cannot load object model {path}: {exc} (is it a valid URDF?)") from None
+        info = pb.getDynamicsInfo(body, -1, physicsClientId=c)
+        kw: dict = dict(
+            lateralFriction=o.lateral_friction,
+            spinningFriction=o.spinning_friction,
+            rollingFriction=o.rolling_friction,
+        )
+        if o.mass is not None:
+            kw["mass"] = o.mass
+            inertia = o.inertia_diagonal or tuple(np.array(info[2]) * (o.mass / info[0]))
+            kw["localInertiaDiagonal"] = list(inertia)
+        elif o.inertia_diagonal is not None:
+            kw["localInertiaDiagonal"] = list(o.inertia_diagonal)
+        pb.changeDynamics(body, -1, physicsClientId=c, **kw)
+        # model-frame <- inertial-frame transform, to express contact points in the model frame
+        self._obj_inertial = (tuple(info[3]), tuple(info[4]))
+        self._spawn_com = np.array(pb.getBasePositionAndOrientation(body, physicsClientId=c)[0])
+        return body
+
+    def _setup_robot(self) -> None:
+        c, r, body = self.cid, self.robot_spec, self.robot
+        for j, q in zip(r.arm_joints, r.initial_arm):
+            pb.resetJointState(body, j, q, physicsClientId=c)
+        for j, q in r.held_joints:
+            pb.resetJointState(body, j, q, physicsClientId=c)
+        for j, q in zip(r.gripper_joints, r.gripper_open):
+            pb.resetJointState(body, j, q, physicsClientId=c)
+        for link, mu in r.link_friction:
+            pb.changeDynamics(body, link, lateralFriction=mu, physicsClientId=c)
+        # self-collision: the robot is loaded without intra-body collision, so it is monitored with
+        # closest-point queries on link pairs (parent-child and ignored pairs excluded)
+        parent = {j: pb.getJointInfo(body, j, physicsClientId=c)[16] for j in range(self.n_links)}
+        ignore = {tuple(sorted(p)) for p in r.self_collision_ignore}
+        pairs = []
+        for a in range(-1, self.n_links):
+            for b in range(a + 1, self.n_links):
+                if parent.get(b) == a or (a, b) in ignore:
+                    continue
+                pairs.append((a, b))
+        self._pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        self._pair_links = np.unique(self._pairs) if len(pairs) else np.zeros(0, np.int64)
+        lut = {int(link): i for i, link in enumerate(self._pair_links)}
+        self._pair_rows = np.array([[lut[a], lut[b]] for a, b in pairs], dtype=np.int64).reshape(-1, 2)
+        self._arm_ids = list(r.arm_joints)
+        self._arm_force = list(r.arm_force)
+        self._arm_vmax = list(r.arm_max_velocity)
+        self._g_open = np.array(r.gripper_open)
+        self._g_closed = np.array(r.gripper_closed)
+        self._control_dt = self.sim.time_step * r.sim_steps_per_control
+        self._hold_steps = int(round(r.success.hold_s / self.sim.time_step))
+        self._send_initial_targets()
+
+    def _send_initial_targets(self) -> None:
+        """Motor targets are not part of a saved state: send them after every restore."""
+        r = self.robot_spec
+        self._send_arm(np.array(r.initial_arm))
+        self._send_gripper(0.0)
+        for j, q in r.held_joints:
+            pb.setJointMotorControl2(self.robot, j, pb.POSITION_CONTROL, targetPosition=q, force=r.held_force,
+                                     physicsClientId=self.cid)
+
+    def _send_arm(self, q: np.ndarray) -> None:
+        c, body = self.cid, self.robot
+        for j, qj, f, v in zip(self._arm_ids, q.tolist(), self._arm_force, self._arm_vmax):
+            pb.setJointMotorControl2(body, j, pb.POSITION_CONTROL, targetPosition=qj, force=f, maxVelocity=v,
+                                     physicsClientId=c)
+
+    def _send_gripper(self, frac: float) -> None:
+        r = self.robot_spec
+        target = self._g_open + frac * (self._g_closed - self._g_open)
+        for j, qj, f in zip(r.gripper_joints, target.tolist(), r.gripper_force):
+            pb.setJointMotorControl2(self.robot, j, pb.POSITION_CONTROL, targetPosition=qj, force=f,
+                                     maxVelocity=r.gripper_max_velocity, physicsClientId=self.cid)
+
+    def _settle(self) -> None:
+        c = self.cid
+        n = int(round(self.sim.settle_s / self.sim.time_step))
+        for _ in range(n):
+            pb.stepSimulation(physicsClientId=c)
+        pos, orn = pb.getBasePositionAndOrientation(self.obj, physicsClientId=c)
+        lin, _ = pb.getBaseVelocity(self.obj, physicsClientId=c)
+        speed = float(np.linalg.norm(lin))
+        name = self.object_spec.name
+        if not pb.getContactPoints(self.obj, self.table, physicsClientId=c):
+            raise AssetError(f"object {name!r} does not rest on the table after settling (now at {np.round(pos, 3).tolist()}); "
+                             "check its spawn pose and the scene's 'object_xy'")
+        if speed > self.sim.rest_speed:
+            raise AssetError(f"object {name!r} does not come to rest on the table (speed {speed:.3g} m/s after "
+                             f"{self.sim.settle_s} s); check its mass, inertia and collision mesh")
+        if pb.getContactPoints(self.robot, self.obj, physicsClientId=c) or pb.getContactPoints(self.robot, self.table, physicsClientId=c):
+            raise AssetError(f"robot {self.robot_spec.name!r} touches the object or the table in its initial configuration")
+        self.info = SceneInfo(
+            rest_position=tuple(float(x) for x in pos),
+            rest_orientation=tuple(float(x) for x in orn),
+            settle_drift=float(np.linalg.norm(np.array(pos) - self._spawn_com)),
+            settle_speed=speed,
+            table_top_z=self.robot_spec.scene.top_z,
+        )
+        self._rest_z = pos[2]
+
+    # ------------------------------------------------------------------------------------------
+    # queries
+    def _self_collision(self) -> bool:
+        """True when two monitored robot links penetrate (AABB prefilter, then exact query)."""
+        if not len(self._pairs):
+            return False
+        c, body = self.cid, self.robot
+        boxes = np.array([pb.getAABB(body, int(link), physicsClientId=c) for link in self._pair_links])  # (L, 2, 3)
+        lo, hi = boxes[:, 0], boxes[:, 1]
+        a, b = self._pair_rows[:, 0], self._pair_rows[:, 1]
+        overlap = np.all((lo[a] <= hi[b]) & (lo[b] <= hi[a]), axis=1)
+        for la, lb in self._pairs[overlap]:
+            for cp in pb.getClosestPoints(body, body, 0.0, int(la), int(lb), physicsClientId=c):
+                if cp[8] < -SELF_COLLISION_DEPTH:
+                    return True
+        return False
+
+    def _grasped(self) -> bool:
+        """Object held: touches a touch link, touches neither table nor floor, lifted enough."""
+        c, obj = self.cid, self.obj
+        if pb.getContactPoints(obj, self.table, physicsClientId=c) or pb.getContactPoints(obj, self.plane, physicsClientId=c):
+            return False
+        z = pb.getBasePositionAndOrientation(obj, physicsClientId=c)[0][2]
+        if z - self._rest_z < self.robot_spec.success.lift_height:
+            return False
+        touch = self._touch_set
+        return any(cp[3] in touch for cp in pb.getContactPoints(self.robot, obj, physicsClientId=c))
+
+    def _to_object_frame(self, point_world) -> np.ndarray:
+        """World point -> object model frame (metres)."""
+        c = self.cid
+        com_pos, com_orn = pb.getBasePositionAndOrientation(self.obj, physicsClientId=c)
+        inv_pos, inv_orn = pb.invertTransform(*self._obj_inertial)
+        link_pos, link_orn = pb.multiplyTransforms(com_pos, com_orn, inv_pos, inv_orn)
+        w2l_pos, w2l_orn = pb.invertTransform(link_pos, link_orn)
+        p, _ = pb.multiplyTransforms(w2l_pos, w2l_orn, point_world, [0, 0, 0, 1])
+        return np.array(p)
+
+    # ------------------------------------------------------------------------------------------
+    # rollouts
+    def reset(self) -> None:
+        """Restore the settled scene and re-send the initial motor targets.
+
+        ``restoreState`` alone is not enough for bit-identical rollouts: contact manifolds that did
+        not exist in the saved state (e.g. a mug still held by the gripper) survive it and change
+        the solver's constraint order. So the object and the robot are first moved far apart and
+        one collision pass drops every manifold they are part of; the restore then recreates the
+        saved ones in a fixed order.
+        """
+        c = self.cid
+        for k, body in enumerate((self.obj, self.robot)):
+            pb.resetBasePositionAndOrientation(body, [1000.0 + 100.0 * k, 1000.0, 1000.0], [0, 0, 0, 1], physicsClientId=c)
+        pb.performCollisionDetection(physicsClientId=c)
+        pb.restoreState(self._state, physicsClientId=c)
+        self._send_initial_targets()
+
+    def evaluate(self, genomes: np.ndarray) -> Outcomes:
+        """Roll out a (n, d) batch of genomes; see :class:`e2r.outcome.Outcomes`."""
+        g = self.controller.check(genomes)
+        out = empty_outcomes(len(g), self.controller.T)
+        for i in range(len(g)):
+            self._rollout(g[i], out, i)
+        return apply_eligibility(out)
+
+    def _rollout(self, genome: np.ndarray, out: Outcomes, i: int, record: list | None = None) -> None:
+        """One rollout of a clipped genome; writes row ``i`` of ``out``. ``record`` collects the
+        motor commands sent at each control step (for the bare-stepping benchmark)."""
+        c, body, obj = self.cid, self.robot, self.obj
+        plan = self.controller.plan(genome)
+        T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.T // 2
+        ee = self.robot_spec.ee_link
+        self._touch_set = touch = set(self.robot_spec.touch_links)
+        arm, grip = plan.arm, plan.grip
+        path = out.ee_path[i]
+        self.reset()
+        t_touch = -1
+        table_contact = False
+        resting_at_close = False
+        frozen = None
+        last_grip = 0.0
+        step = pb.stepSimulation
+        get_contacts = pb.getContactPoints
+        get_link = pb.getLinkState
+        for t in range(T):
+            if t == plan.t_close:
+                frozen = np.array([s[0] for s in pb.getJointStates(body, self._arm_ids, physicsClientId=c)])
+                resting_at_close = bool(get_contacts(obj, self.table, physicsClientId=c))
+                self._send_arm(frozen)
+                if record is not None:
+                    record.append(("arm", t, frozen.copy()))
+            q = arm[t]
+            if not np.isnan(q[0]):
+                self._send_arm(q)
+                if record is not None:
+                    record.append(("arm", t, q))
+            if grip[t] != last_grip:
+                last_grip = float(grip[t])
+                self._send_gripper(last_grip)
+                if record is not None:
+                    record.append(("grip", t, last_grip))
+            for _ in range(k):
+                step(physicsClientId=c)
+            if t_touch < 0 or t == half:
+                ls = get_link(body, ee, physicsClientId=c)
+                if t == half:
+                    out.b4[i] = ls[4]
+                    out.b5[i] = ls[5]
+                if t_touch < 0:
+                    path[t] = ls[4]
+                    for cp in get_contacts(body, obj, physicsClientId=c):
+                        if cp[3] in touch:
+                            t_touch = t
+                            out.b2[i] = ls[4]
+                            out.b3[i] = ls[5]
+                            out.contact_point[i] = self._to_object_frame(cp[6])
+                            break
+            if not table_contact and get_contacts(body, self.table, physicsClientId=c):
+                table_contact = True
+            if self._self_collision():
+                out.self_collision[i] = True
+                out.valid[i] = False
+                out.t_close[i] = plan.t_close
+                return
+        out.valid[i] = True
+        out.touched[i] = t_touch >= 0
+        out.t_touch[i] = t_touch
+        out.t_close[i] = plan.t_close
+        out.table_contact[i] = table_contact
+        pos = pb.getBasePositionAndOrientation(obj, physicsClientId=c)[0]
+        out.b1[i] = pos
+        out.lift[i] = pos[2] - self._rest_z
+        success = t_touch >= 0 and resting_at_close and self._grasped()
+        if success:  # hold 1 s with the arm frozen where it is and the gripper closed
+            here = np.array([s[0] for s in pb.getJointStates(body, self._arm_ids, physicsClientId=c)])
+            self._send_arm(here)
+            for _ in range(self._hold_steps):
+                step(physicsClientId=c)
+            success = self._grasped()
+        out.success[i] = success
+        out.b3[i] = canonical_quaternion(out.b3[i]) if t_touch >= 0 else out.b3[i]
+        out.b5[i] = canonical_quaternion(out.b5[i])
+
+    def close(self) -> None:
+        if self.cid is not None and pb.isConnected(self.cid):
+            pb.disconnect(self.cid)
+        self.cid = None
+
+    def __enter__(self) -> "World":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def bare_stepping(world: World, record: list, steps: int) -> None:
+    """The floor for the speed benchmark: restore, replay the recorded motor commands, step.
+
+    Replays exactly the commands a rollout sent (``record`` from ``World._rollout``) and steps the
+    same number of physics steps, with no interpolation, contact or pose query.
+    """
+    world.reset()
+    by_step: dict[int, list] = {}
+    for kind, t, value in record:
+        by_step.setdefault(t, []).append((kind, value))
+    k = world.robot_spec.sim_steps_per_control
+    c = world.cid
+    for t in range(int(math.ceil(steps / k))):
+        for kind, value in by_step.get(t, ()):
+            if kind == "arm":
+                world._send_arm(value)
+            else:
+                world._send_gripper(value)
+        for _ in range(k):
+            pb.stepSimulation(physicsClientId=c)

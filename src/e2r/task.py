@@ -1,0 +1,100 @@
+"""A grasping task: a robot, an object and physics settings; evaluates genomes in PyBullet."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from e2r.controller import controller_for
+from e2r.errors import E2RError
+from e2r.outcome import Outcomes
+from e2r.registry import get_object, get_robot
+from e2r.specs import ObjectSpec, RobotSpec, SimConfig
+
+
+@dataclass
+class GraspTask:
+    """Pure data (picklable) plus a lazily built :class:`e2r.sim.World` for this process.
+
+    >>> task = make_task("kuka_claw", "pb_mug")
+    >>> out = task.evaluate(np.zeros((2, task.genome_dim)))
+    """
+
+    robot: RobotSpec
+    object: ObjectSpec
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self) -> None:
+        self.controller = controller_for(self.robot, self.sim)
+        self._world = None
+        self._pid = None
+
+    @property
+    def genome_dim(self) -> int:
+        return self.controller.genome_dim
+
+    @property
+    def episode_steps(self) -> int:
+        return self.controller.T
+
+    @property
+    def world(self):
+        """The process's World, built (and settled) on first use; rebuilt after a fork."""
+        if self._world is None or self._pid != os.getpid():
+            from e2r.sim import World
+
+            self._world = World(self.robot, self.object, self.sim)
+            self._pid = os.getpid()
+        return self._world
+
+    def evaluate(self, genomes: np.ndarray) -> Outcomes:
+        """Roll out a (n, genome_dim) batch in [-1, 1] (clipped); returns the outcome batch."""
+        g = self.controller.check(genomes)
+        return self.world.evaluate(g)
+
+    def describe(self) -> dict:
+        """JSON-ready description: specs, physics settings, timing and library versions."""
+        from e2r._pybullet import pb
+
+        return {
+            "robot": self.robot.to_dict(),
+            "object": self.object.to_dict(),
+            "sim": self.sim.to_dict(),
+            "genome_dim": self.genome_dim,
+            "episode_steps": self.controller.T,
+            "closing_steps": self.controller.C,
+            "control_dt": self.sim.time_step * self.robot.sim_steps_per_control,
+            "pybullet_api_version": pb.getAPIVersion(),
+        }
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+    def __getstate__(self) -> dict:  # never pickle a physics client
+        return {"robot": self.robot, "object": self.object, "sim": self.sim}
+
+    def __setstate__(self, state: dict) -> None:
+        self.robot, self.object, self.sim = state["robot"], state["object"], state["sim"]
+        self.__post_init__()
+
+
+def make_task(
+    robot: str | RobotSpec = "kuka_claw",
+    object: str | ObjectSpec = "pb_mug",
+    assets: str | os.PathLike | None = None,
+    sim: SimConfig | None = None,
+) -> GraspTask:
+    """The task for ``robot`` grasping ``object`` (names from ``e2r robots`` / ``e2r objects``, or specs).
+
+    ``assets`` is a folder of robot and object packs; no pack format exists yet, so only the
+    built-in robots and objects are available and passing a folder is an error.
+    """
+    if assets is not None:
+        raise E2RError(f"asset folders are not supported yet (got {assets!r}); use the built-in robots and objects")
+    r = robot if isinstance(robot, RobotSpec) else get_robot(robot)
+    o = object if isinstance(object, ObjectSpec) else get_object(object)
+    return GraspTask(r, o, sim or SimConfig())

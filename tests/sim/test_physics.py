@@ -1,0 +1,130 @@
+"""Real PyBullet rollouts on the default task (kuka_claw + pb_mug)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from e2r._pybullet import pb
+
+pytestmark = pytest.mark.sim
+
+
+def test_scene_settles_with_object_on_table(claw_task):
+    w = claw_task.world
+    rest = np.array(w.info.rest_position)
+    assert w.info.settle_speed < 1e-3
+    assert abs(rest[2] - w.robot_spec.scene.top_z) < 0.01  # pb_mug's centre of mass is at its bottom
+    assert pb.getContactPoints(w.obj, w.table, physicsClientId=w.cid)
+    # the saved state is at rest: one more second with the robot idle moves the object < 1 mm
+    w.reset()
+    for _ in range(240):
+        pb.stepSimulation(physicsClientId=w.cid)
+    drift = np.linalg.norm(np.array(pb.getBasePositionAndOrientation(w.obj, physicsClientId=w.cid)[0]) - rest)
+    assert drift < 1e-3
+
+
+def test_physics_settings_are_explicit(claw_task):
+    w = claw_task.world
+    params = pb.getPhysicsEngineParameters(physicsClientId=w.cid)
+    assert params["fixedTimeStep"] == pytest.approx(1 / 240)
+    assert params["numSolverIterations"] == 50
+    assert claw_task.describe()["sim"]["deterministic_overlapping_pairs"] == 1
+
+
+def test_initial_configuration_is_away_from_the_object(claw_task):
+    w = claw_task.world
+    w.reset()
+    ee = np.array(pb.getLinkState(w.robot, w.robot_spec.ee_link, computeForwardKinematics=1, physicsClientId=w.cid)[4])
+    assert np.linalg.norm(ee - np.array(w.info.rest_position)) > 0.7
+    assert ee[2] > w.robot_spec.scene.top_z + 0.5  # far above the table: no pre-positioning
+
+
+def test_never_touching_genome_leaves_object_unmoved(claw_task, claw_genomes):
+    out = claw_task.evaluate(claw_genomes["no_touch"])
+    assert out.valid[0] and not out.touched[0] and not out.success[0]
+    assert out.t_touch[0] == -1
+    np.testing.assert_allclose(out.b1[0], claw_task.world.info.rest_position, atol=1e-3)
+    for name in ("b2", "b3", "b4", "b5"):
+        assert np.isnan(getattr(out, name)[0]).all() and not out.eligible[name][0]
+    assert np.isnan(out.contact_point[0]).all()
+    assert not np.isnan(out.ee_path[0]).any()  # never touched: the whole path is kept
+
+
+def test_pushing_genome_touches_without_success(claw_task, claw_genomes):
+    out = claw_task.evaluate(claw_genomes["push"])
+    assert out.valid[0] and out.touched[0] and not out.success[0]
+    assert out.t_touch[0] == claw_genomes["push_t_touch"][0]
+    assert np.linalg.norm(out.b1[0] - np.array(claw_task.world.info.rest_position)) > 0.01
+    assert out.eligible["b4"][0] and not out.eligible["b2"][0]
+    assert np.isnan(out.b2[0]).all() and not np.isnan(out.b4[0]).any()
+
+
+def test_stored_grasps_succeed(claw_task, claw_genomes):
+    g = claw_genomes["success"]
+    out = claw_task.evaluate(g)
+    assert out.success.all() and out.valid.all() and out.touched.all()
+    np.testing.assert_array_equal(out.t_touch, claw_genomes["success_t_touch"])
+    assert (out.lift >= claw_task.robot.success.lift_height).all()
+    assert (out.t_touch <= out.t_close + claw_task.controller.C + claw_task.controller.T).all()
+    for name in ("b1", "b2", "b3", "b4", "b5"):
+        assert out.eligible[name].all() and not np.isnan(getattr(out, name)).any()
+    np.testing.assert_allclose(np.linalg.norm(out.b3, axis=1), 1.0)
+    assert (out.b3[:, 3] >= 0).all() and (out.b5[:, 3] >= 0).all()
+    # path: defined up to and including t_touch, NaN afterwards; b2 is its last point
+    for i, tt in enumerate(out.t_touch):
+        assert not np.isnan(out.ee_path[i, : tt + 1]).any() and np.isnan(out.ee_path[i, tt + 1 :]).all()
+        np.testing.assert_allclose(out.ee_path[i, tt], out.b2[i], atol=1e-6)
+    # the first contact point lies on the mug (its AABB is about 9 x 13 x 11 cm, origin at the bottom)
+    cp = out.contact_point
+    assert (np.abs(cp[:, 0]) < 0.06).all() and (cp[:, 1] > -0.06).all() and (cp[:, 1] < 0.1).all()
+    assert (cp[:, 2] > -0.01).all() and (cp[:, 2] < 0.12).all()
+
+
+def test_failed_grasp_keeps_its_outcome(claw_task, claw_genomes):
+    out = claw_task.evaluate(claw_genomes["failed_grasps"])
+    assert not out.success.any()
+    np.testing.assert_array_equal(out.t_touch, claw_genomes["failed_grasps_t_touch"])
+
+
+def test_self_collision_ends_rollout_as_invalid(claw_task, claw_genomes):
+    out = claw_task.evaluate(claw_genomes["self_collision"])
+    assert out.self_collision.all() and not out.valid.any() and not out.success.any()
+    for mask in out.eligible.values():
+        assert not mask.any()
+
+
+def _fields(out):
+    return {k: v for k, v in vars(out).items()}
+
+
+def test_same_genome_is_bit_identical_twice_and_after_others(claw_task, claw_genomes):
+    g = np.vstack([claw_genomes["success"][:1], claw_genomes["push"]])
+    first = claw_task.evaluate(g)
+    second = claw_task.evaluate(g)
+    claw_task.evaluate(np.random.default_rng(3).uniform(-1, 1, (3, claw_task.genome_dim)))
+    third = claw_task.evaluate(g[::-1])[::-1]
+    for a, b, c in zip(_fields(first).values(), _fields(second).values(), _fields(third).values()):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+
+
+def test_bit_identical_in_a_fresh_process(claw_task, claw_genomes, tmp_path):
+    g = np.vstack([claw_genomes["success"][:1], claw_genomes["push"]])
+    np.save(tmp_path / "g.npy", g)
+    here = claw_task.evaluate(g)
+    code = (
+        "import numpy as np, sys; from e2r import make_task; "
+        f"o = make_task().evaluate(np.load({str(tmp_path / 'g.npy')!r})); "
+        f"np.savez({str(tmp_path / 'o.npz')!r}, b1=o.b1, b4=o.b4, b5=o.b5, t=o.t_touch, s=o.success, p=o.ee_path)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+    with np.load(tmp_path / "o.npz") as there:
+        np.testing.assert_array_equal(there["b1"], here.b1)
+        np.testing.assert_array_equal(there["b4"], here.b4)
+        np.testing.assert_array_equal(there["b5"], here.b5)
+        np.testing.assert_array_equal(there["t"], here.t_touch)
+        np.testing.assert_array_equal(there["s"], here.success)
+        np.testing.assert_array_equal(there["p"], here.ee_path)

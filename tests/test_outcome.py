@@ -1,0 +1,47 @@
+"""Outcome arrays and the eligibility convention (pure numpy)."""
+
+import numpy as np
+
+from e2r.outcome import DESCRIPTORS, ELIGIBILITY, Outcomes, apply_eligibility, canonical_quaternion, eligibility, empty_outcomes
+
+
+def test_canonical_quaternion_identifies_q_and_minus_q():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(100, 4))
+    a, b = canonical_quaternion(q), canonical_quaternion(-q)
+    np.testing.assert_allclose(a, b)
+    np.testing.assert_allclose(np.linalg.norm(a, axis=1), 1.0)
+    assert (a[:, 3] >= 0).all()
+    # w == 0: the first non-zero of x, y, z decides
+    np.testing.assert_allclose(canonical_quaternion([0.0, -1.0, 0.0, 0.0]), [0.0, 1.0, 0.0, 0.0])
+    np.testing.assert_allclose(canonical_quaternion([-0.6, 0.8, 0.0, 0.0]), [0.6, -0.8, 0.0, 0.0])
+
+
+def test_eligibility_follows_nsmbs_convention():
+    valid = np.array([False, True, True, True])
+    touched = np.array([True, False, True, True])
+    success = np.array([True, False, False, True])
+    el = eligibility(valid, touched, success)
+    assert set(el) == set(DESCRIPTORS) == set(ELIGIBILITY)
+    np.testing.assert_array_equal(el["b1"], [False, True, True, True])
+    np.testing.assert_array_equal(el["b4"], [False, False, True, True])
+    np.testing.assert_array_equal(el["b5"], el["b4"])
+    np.testing.assert_array_equal(el["b2"], [False, False, False, True])
+    np.testing.assert_array_equal(el["b3"], el["b2"])
+
+
+def test_apply_eligibility_blanks_ineligible_rows_and_rows_round_trip():
+    out = empty_outcomes(3, 10)
+    for name, d in DESCRIPTORS.items():
+        getattr(out, name)[:] = np.arange(3 * d).reshape(3, d)
+    out.valid[:] = [True, True, False]
+    out.touched[:] = [True, False, False]
+    out.success[:] = [True, False, False]
+    apply_eligibility(out)
+    assert not np.isnan(out.b2[0]).any() and np.isnan(out.b2[1:]).all()
+    assert not np.isnan(out.b1[:2]).any() and np.isnan(out.b1[2]).all()
+    both = Outcomes.concatenate([out[0], out[1:]])
+    np.testing.assert_array_equal(both.b1, out.b1)
+    assert len(both) == 3
+    row = out.row(1)
+    assert row["b2"] is None and row["b1"] == [3.0, 4.0, 5.0] and row["t_touch"] is None
