@@ -320,9 +320,10 @@ class World:
             self._rollout(g[i], out, i)
         return apply_eligibility(out)
 
-    def _rollout(self, genome: np.ndarray, out: Outcomes, i: int, record: list | None = None) -> None:
-        """One rollout of a clipped genome; writes row ``i`` of ``out``. ``record`` collects the
-        motor commands sent at each control step (for the bare-stepping benchmark)."""
+    def _rollout(self, genome: np.ndarray, out: Outcomes, i: int, record: list | None = None) -> int:
+        """One rollout of a clipped genome; writes row ``i`` of ``out`` and returns the number of
+        physics steps taken. ``record`` collects the motor commands sent at each control step (for
+        the bare-stepping benchmark)."""
         c, body, obj = self.cid, self.robot, self.obj
         plan = self.controller.plan(genome)
         T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.T // 2
@@ -378,7 +379,7 @@ class World:
                 out.self_collision[i] = True
                 out.valid[i] = False
                 out.t_close[i] = plan.t_close
-                return
+                return (t + 1) * k
         out.valid[i] = True
         out.touched[i] = t_touch >= 0
         out.t_touch[i] = t_touch
@@ -387,16 +388,19 @@ class World:
         pos = pb.getBasePositionAndOrientation(obj, physicsClientId=c)[0]
         out.b1[i] = pos
         out.lift[i] = pos[2] - self._rest_z
-        success = t_touch >= 0 and resting_at_close and self._grasped()
+        success = held = t_touch >= 0 and resting_at_close and self._grasped()
         if success:  # hold 1 s with the arm frozen where it is and the gripper closed
             here = np.array([s[0] for s in pb.getJointStates(body, self._arm_ids, physicsClientId=c)])
             self._send_arm(here)
+            if record is not None:
+                record.append(("arm", T, here))
             for _ in range(self._hold_steps):
                 step(physicsClientId=c)
             success = self._grasped()
         out.success[i] = success
-        out.b3[i] = canonical_quaternion(out.b3[i]) if t_touch >= 0 else out.b3[i]
+        out.b3[i] = canonical_quaternion(out.b3[i])
         out.b5[i] = canonical_quaternion(out.b5[i])
+        return T * k + (self._hold_steps if held else 0)
 
     def close(self) -> None:
         if self.cid is not None and pb.isConnected(self.cid):
