@@ -1,0 +1,410 @@
+"""Common ask/tell machinery of the four algorithms (Random, NS, NSMBS, E2R).
+
+Usage order (enforced)::
+
+    algo = E2R(genome_dim=22, seed=0)
+    while algo.n_evaluated + algo.next_batch_size <= budget:
+        genomes = algo.ask()                  # (n, genome_dim) float64 in [-1, 1]
+        info = algo.tell(genomes, evaluate(genomes))
+
+The first ask returns the ``mu`` initial genomes (generation 0); every later ask returns the
+``lambda_`` offspring of the next generation, except an E2R impatience restart, which first asks
+for ``mu`` fresh genomes (see :class:`e2r.algorithms.e2r.E2R`). Every told rollout counts in
+``n_evaluated``. The repertoire is :attr:`Algorithm.successes`: every successful rollout told so far.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+from e2r.core.archive import ArrayStore, SuccessArchive
+from e2r.core.novelty import eligible_rows, multi_novelty
+from e2r.core.operators import gaussian_mutation, uniform_genomes
+from e2r.core.selection import multi_bc_select, refill, sample_indices
+from e2r.outcome import DESCRIPTORS, Outcomes
+
+logger = logging.getLogger(__name__)
+
+OPERATORS: tuple[str, ...] = ("init", "gaussian", "explore", "refine")
+"""Operator codes reported in ``info["operator"]``: index -> name."""
+OP_INIT, OP_GAUSSIAN, OP_EXPLORE, OP_REFINE = range(4)
+
+FORMAT = "e2r.algorithm/1"
+"""``state_dict()["format"]``."""
+
+
+def _outcomes_state(out: Outcomes) -> dict:
+    return {f.name: np.array(getattr(out, f.name)) for f in fields(Outcomes)}
+
+
+def _outcomes_from_state(state: Mapping) -> Outcomes:
+    return Outcomes(**{f.name: np.array(state[f.name]) for f in fields(Outcomes)})
+
+
+class Algorithm:
+    """Base ask/tell algorithm over numpy batches; subclasses define :meth:`_update`.
+
+    Args:
+        genome_dim: genes per genome.
+        seed: int or ``numpy.random.SeedSequence``; one Generator per component (``RNG_NAMES``) is
+            spawned from it. The global ``np.random`` is never used.
+        mu: population size (initial population and survivors).
+        lambda_: offspring per generation.
+        sigma: Gaussian mutation std per gene (genes span [-1, 1]). Provisional default 0.1,
+            pending a sweep.
+        indpb: per-gene mutation probability.
+    """
+
+    name: ClassVar[str] = "base"
+    RNG_NAMES: ClassVar[tuple[str, ...]] = ("init", "parents", "mutation", "archive", "selection")
+
+    def __init__(
+        self,
+        genome_dim: int,
+        *,
+        seed: int | np.random.SeedSequence,
+        mu: int = 100,
+        lambda_: int = 50,
+        sigma: float = 0.1,
+        indpb: float = 1.0,
+    ) -> None:
+        if int(genome_dim) < 1 or int(mu) < 1 or int(lambda_) < 1:
+            raise ValueError(f"genome_dim, mu and lambda_ must be >= 1, got {genome_dim}, {mu}, {lambda_}")
+        if sigma < 0 or not 0.0 <= indpb <= 1.0:
+            raise ValueError(f"need sigma >= 0 and 0 <= indpb <= 1, got sigma={sigma}, indpb={indpb}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer, np.random.SeedSequence)):
+            raise TypeError(f"seed must be an int or a numpy.random.SeedSequence, got {type(seed).__name__}")
+        self.genome_dim, self.mu, self.lambda_ = int(genome_dim), int(mu), int(lambda_)
+        self.sigma, self.indpb = float(sigma), float(indpb)
+        ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
+        children = ss.spawn(len(self.RNG_NAMES))
+        self._rng = {n: np.random.Generator(np.random.PCG64(c)) for n, c in zip(self.RNG_NAMES, children)}
+        self._population = np.zeros((0, self.genome_dim))
+        self._pop_outcomes: Outcomes | None = None
+        self._successes = SuccessArchive(self.genome_dim)
+        self._generation = 0
+        self._n_evaluated = 0
+        self._pending: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ public read-only state
+    @property
+    def config(self) -> dict[str, Any]:
+        """Hyper-parameters (python scalars); checked by :meth:`load_state_dict`."""
+        return {
+            "genome_dim": self.genome_dim,
+            "mu": self.mu,
+            "lambda_": self.lambda_,
+            "sigma": self.sigma,
+            "indpb": self.indpb,
+        }
+
+    @property
+    def generation(self) -> int:
+        """Completed generations (0 until the first offspring batch has been told)."""
+        return self._generation
+
+    @property
+    def n_evaluated(self) -> int:
+        """Rollouts told so far (initial and restart populations included)."""
+        return self._n_evaluated
+
+    @property
+    def successes(self) -> SuccessArchive:
+        """The success archive ``a_s`` = the repertoire (genomes, outcomes, rollout_index, generation)."""
+        return self._successes
+
+    @property
+    def population(self) -> np.ndarray:
+        """(n_pop, genome_dim) current population (n_pop = mu, or fewer right after a regeneration)."""
+        return self._population
+
+    @property
+    def population_outcomes(self) -> Outcomes | None:
+        """Outcomes of :attr:`population` rows (None before the initial population is told)."""
+        return self._pop_outcomes
+
+    @property
+    def pending_genomes(self) -> np.ndarray | None:
+        """Genomes asked and not yet told (e.g. to re-evaluate after resuming), else None."""
+        return None if self._pending is None else self._pending["genomes"].copy()
+
+    @property
+    def next_batch_size(self) -> int:
+        """Size of the batch the next :meth:`ask` returns (or, between ask and tell, of the pending one)."""
+        if self._pending is not None:
+            return len(self._pending["genomes"])
+        if self._pop_outcomes is None or self._restart_due(self._generation + 1):
+            return self.mu
+        return self.lambda_
+
+    # ------------------------------------------------------------------ ask / tell
+    def ask(self) -> np.ndarray:
+        """Genomes to evaluate next: the (mu, genome_dim) initial/restart population, else (lambda_, genome_dim)
+        offspring. Raises RuntimeError if the previous batch has not been told."""
+        if self._pending is not None:
+            raise RuntimeError(
+                f"ask() called twice: tell() the pending batch of {len(self._pending['genomes'])} genomes "
+                "(see pending_genomes) before asking again"
+            )
+        g = self._generation + 1
+        if self._pop_outcomes is None:
+            kind, gen = "init", 0
+        elif self._restart_due(g):
+            self._restart(g)
+            kind, gen = "init", g
+        else:
+            kind, gen = "offspring", g
+        if kind == "init":
+            genomes = uniform_genomes(self.mu, self.genome_dim, self._rng["init"])
+            ops = np.full(self.mu, OP_INIT, np.int8)
+        else:
+            self._before_offspring(g)
+            parents = sample_indices(len(self._population), self.lambda_, self._rng["parents"])
+            genomes, ops = self.mutate(self._population[parents])
+        self._pending = {"kind": kind, "generation": gen, "genomes": genomes, "operator": ops}
+        return genomes.copy()
+
+    def tell(self, genomes: np.ndarray, outcomes: Outcomes) -> dict[str, Any]:
+        """Report the outcomes of the genomes returned by the last :meth:`ask`.
+
+        Returns per-individual info over the told batch, each (n,): ``novelty`` (dict descriptor
+        name -> novelty, NaN where ineligible; empty for Random), ``survived`` (bool, in the new
+        population), ``archived`` (bool, added to the novelty archive), ``success`` (bool, added to
+        ``successes``), ``operator`` (int8 code, see ``OPERATORS``), ``rollout_index`` (int64).
+        """
+        if self._pending is None:
+            raise RuntimeError("tell() called without a pending ask(): call ask(), evaluate its genomes, then tell()")
+        genomes = self._check_batch(genomes, outcomes)
+        pending = self._pending
+        n = len(genomes)
+        outcomes = outcomes[np.arange(n)]  # private copy
+        rollout_index = self._n_evaluated + np.arange(n, dtype=np.int64)
+        success = np.asarray(outcomes.valid, bool) & np.asarray(outcomes.success, bool)
+        if success.any():
+            self._successes.add(genomes[success], outcomes[success], rollout_index[success], pending["generation"])
+        self._n_evaluated += n
+        if pending["kind"] == "init":
+            self._population, self._pop_outcomes = genomes, outcomes
+            info = self._after_init()
+        else:
+            info = self._update(genomes, outcomes)
+            self._generation = pending["generation"]
+        self._pending = None
+        info.update(success=success, operator=pending["operator"].copy(), rollout_index=rollout_index)
+        return info
+
+    def _check_batch(self, genomes: np.ndarray, outcomes: Outcomes) -> np.ndarray:
+        expected = (len(self._pending["genomes"]), self.genome_dim)
+        genomes = np.array(genomes, dtype=np.float64)
+        if genomes.shape != expected:
+            raise ValueError(f"tell() expected genomes of shape {expected} (the last ask()), got {genomes.shape}")
+        if not np.isfinite(genomes).all() or np.abs(genomes).max(initial=0.0) > 1.0 + 1e-9:
+            raise ValueError("tell() genomes must be finite and within [-1, 1]")
+        if not isinstance(outcomes, Outcomes):
+            raise TypeError(f"tell() expected an e2r.outcome.Outcomes, got {type(outcomes).__name__}")
+        n = expected[0]
+        for name in ("valid", "success", "touched"):
+            if np.shape(getattr(outcomes, name)) != (n,):
+                raise ValueError(f"outcomes.{name} must have shape ({n},), got {np.shape(getattr(outcomes, name))}")
+        for name, dim in DESCRIPTORS.items():
+            if np.shape(getattr(outcomes, name)) != (n, dim):
+                got = np.shape(getattr(outcomes, name))
+                raise ValueError(f"outcomes.{name} must have shape ({n}, {dim}), got {got}")
+        return np.clip(genomes, -1.0, 1.0)
+
+    # ------------------------------------------------------------------ hooks
+    def mutate(self, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Offspring (n, d) of ``parents`` (n, d) and their (n,) int8 operator codes (uses the mutation stream)."""
+        children = gaussian_mutation(parents, self.sigma, self._rng["mutation"], self.indpb)
+        return children, np.full(len(parents), OP_GAUSSIAN, np.int8)
+
+    def _restart_due(self, g: int) -> bool:
+        """Whether generation ``g`` starts with a fresh population (pure predicate; E2R impatience)."""
+        return False
+
+    def _restart(self, g: int) -> None:
+        """Side effects of a restart decided for generation ``g``."""
+
+    def _before_offspring(self, g: int) -> None:
+        """Hook before the parents of generation ``g`` are drawn (E2R regeneration)."""
+
+    def _after_init(self) -> dict[str, Any]:
+        """Info for a told initial/restart population (already installed as the population)."""
+        n = len(self._population)
+        return {"novelty": {}, "survived": np.ones(n, bool), "archived": np.zeros(n, bool)}
+
+    def _update(self, genomes: np.ndarray, outcomes: Outcomes) -> dict[str, Any]:
+        """Install the next population from population + offspring; return the offspring's info."""
+        raise NotImplementedError
+
+    def _install(
+        self, pool_genomes: np.ndarray, pool_outcomes: Outcomes, selected: np.ndarray, n_off: int
+    ) -> np.ndarray:
+        """Make ``pool[selected]`` the population; return the (n_off,) survived mask of the offspring
+        (the last ``n_off`` pool rows)."""
+        self._population, self._pop_outcomes = pool_genomes[selected], pool_outcomes[selected]
+        survived = np.zeros(len(pool_genomes), bool)
+        survived[selected] = True
+        return survived[len(pool_genomes) - n_off :]
+
+    def _pool(self, genomes: np.ndarray, outcomes: Outcomes) -> tuple[np.ndarray, Outcomes]:
+        """Population + offspring (population rows first)."""
+        return np.concatenate([self._population, genomes]), Outcomes.concatenate([self._pop_outcomes, outcomes])
+
+    # ------------------------------------------------------------------ checkpointing
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume: numpy arrays, python scalars, strings and nested dicts only
+        (no pickle). Generators are stored as ``bit_generator.state`` dicts."""
+        pending = {}
+        if self._pending is not None:
+            pending = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self._pending.items()}
+        return {
+            "format": FORMAT,
+            "algorithm": self.name,
+            "config": self.config,
+            "generation": self._generation,
+            "n_evaluated": self._n_evaluated,
+            "pending": pending,
+            "rng": {n: r.bit_generator.state for n, r in self._rng.items()},
+            "population": {}
+            if self._pop_outcomes is None
+            else {"genomes": self._population.copy(), "outcomes": _outcomes_state(self._pop_outcomes)},
+            "successes": self._successes.state_dict(),
+            **self._extra_state(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict` output into this object (built with the same config)."""
+        if state.get("format") != FORMAT or state.get("algorithm") != self.name:
+            raise ValueError(f"state is {state.get('format')}/{state.get('algorithm')}, expected {FORMAT}/{self.name}")
+        diff = {k: (v, state["config"].get(k)) for k, v in self.config.items() if state["config"].get(k) != v}
+        if diff or set(state["config"]) != set(self.config):
+            raise ValueError(f"state was saved with another config (this object vs state): {diff}")
+        self._generation, self._n_evaluated = int(state["generation"]), int(state["n_evaluated"])
+        p = state["pending"]
+        self._pending = (
+            None
+            if not p
+            else {
+                "kind": str(p["kind"]),
+                "generation": int(p["generation"]),
+                "genomes": np.array(p["genomes"], np.float64),
+                "operator": np.array(p["operator"], np.int8),
+            }
+        )
+        for n, r in self._rng.items():
+            r.bit_generator.state = state["rng"][n]
+        pop = state["population"]
+        if pop:
+            self._population = np.array(pop["genomes"], np.float64).reshape(-1, self.genome_dim)
+            self._pop_outcomes = _outcomes_from_state(pop["outcomes"])
+        else:
+            self._population, self._pop_outcomes = np.zeros((0, self.genome_dim)), None
+        self._successes.load_state_dict(state["successes"])
+        self._load_extra_state(state)
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {}
+
+    def _load_extra_state(self, state: Mapping[str, Any]) -> None:
+        pass
+
+
+class NoveltyAlgorithm(Algorithm):
+    """Novelty-driven algorithm: per-descriptor novelty of population + offspring against
+    population + offspring + archive ``a``, ``n_a`` offspring archived per generation, survivors
+    by :meth:`_select`.
+
+    Args (besides :class:`Algorithm`'s): ``k`` nearest neighbours; ``n_a`` archive additions per
+    generation; ``knn_backend`` "auto" | "kdtree" | "brute" (see :func:`e2r.core.novelty.novelty`).
+    Invalid rollouts have no eligible descriptor: they are neither scored, archived, nor selected
+    (except by the refill fallback of :func:`e2r.core.selection.refill`).
+    An individual with no other eligible point on a descriptor has novelty ``inf`` there.
+    """
+
+    descriptor_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        genome_dim: int,
+        *,
+        seed: int | np.random.SeedSequence,
+        k: int = 15,
+        n_a: int = 10,
+        knn_backend: str = "auto",
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(genome_dim, seed=seed, **kwargs)
+        if int(k) < 1 or int(n_a) < 0 or knn_backend not in ("auto", "kdtree", "brute"):
+            raise ValueError(f"need k >= 1, n_a >= 0, knn_backend auto|kdtree|brute; got {k}, {n_a}, {knn_backend!r}")
+        self.k, self.n_a, self.knn_backend = int(k), int(n_a), knn_backend
+        self._archive = ArrayStore()
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return {**super().config, "k": self.k, "n_a": self.n_a, "knn_backend": self.knn_backend}
+
+    @property
+    def archive(self) -> dict[str, np.ndarray]:
+        """The novelty archive ``a``: descriptor name -> (n_archive, D) (NaN where ineligible)."""
+        return {name: self._archive[name] for name in self._archive.names}
+
+    def descriptors(self, outcomes: Outcomes) -> dict[str, np.ndarray]:
+        """Descriptor name -> (n, D) float64, NaN rows where ineligible (default: ``descriptor_names``
+        taken from ``outcomes`` with its eligibility masks)."""
+        eligible = outcomes.eligible
+        out = {}
+        for name in self.descriptor_names:
+            b = np.array(getattr(outcomes, name), np.float64)
+            b[~eligible[name]] = np.nan
+            out[name] = b
+        return out
+
+    def _novelty(self, pool_desc: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Novelty of the pool rows against pool + archive."""
+        if len(self._archive):
+            ref = {name: np.concatenate([d, self._archive[name]]) for name, d in pool_desc.items()}
+        else:
+            ref = dict(pool_desc)
+        return multi_novelty(pool_desc, ref, self.k, self_index=True, backend=self.knn_backend)
+
+    def _archive_choice(self, off_desc: Mapping[str, np.ndarray], off_nov: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Offspring rows to archive: ``n_a`` drawn uniformly among those with an eligible descriptor."""
+        cand = np.nonzero(np.any([eligible_rows(d) for d in off_desc.values()], axis=0))[0]
+        if len(cand) <= self.n_a:
+            return cand
+        return np.sort(self._rng["archive"].choice(cand, size=self.n_a, replace=False))
+
+    def _select(self, novelty: Mapping[str, np.ndarray], n_pool: int) -> np.ndarray:
+        """``mu`` pool indices: multiBCSel, refilled with copies (see :func:`refill`)."""
+        picked = multi_bc_select(novelty, self.mu, self._rng["selection"])
+        return refill(picked, self.mu, n_pool, self._rng["selection"])
+
+    def _after_init(self) -> dict[str, Any]:
+        info = super()._after_init()
+        info["novelty"] = self._novelty(self.descriptors(self._pop_outcomes))
+        return info
+
+    def _update(self, genomes: np.ndarray, outcomes: Outcomes) -> dict[str, Any]:
+        n_off = len(genomes)
+        pool_g, pool_o = self._pool(genomes, outcomes)
+        desc = self.descriptors(pool_o)
+        nov = self._novelty(desc)
+        off = slice(len(pool_g) - n_off, None)
+        chosen = self._archive_choice({n: d[off] for n, d in desc.items()}, {n: v[off] for n, v in nov.items()})
+        self._archive.append({name: d[off][chosen] for name, d in desc.items()})
+        archived = np.zeros(n_off, bool)
+        archived[chosen] = True
+        survived = self._install(pool_g, pool_o, self._select(nov, len(pool_g)), n_off)
+        return {"novelty": {n: v[off].copy() for n, v in nov.items()}, "survived": survived, "archived": archived}
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {"archive": self._archive.state_dict()}
+
+    def _load_extra_state(self, state: Mapping[str, Any]) -> None:
+        self._archive.load_state_dict(state["archive"])

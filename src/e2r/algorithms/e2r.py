@@ -1,0 +1,177 @@
+"""E2R: Explore-Refine-Regenerate (Huber et al., Algorithm 1)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from e2r.algorithms.base import OP_EXPLORE, OP_GAUSSIAN, OP_REFINE, NoveltyAlgorithm
+from e2r.core.novelty import multi_novelty
+from e2r.core.operators import explore_refine_sigmas, gaussian_mutation
+from e2r.core.selection import most_novel
+
+logger = logging.getLogger(__name__)
+
+APPROACH = ("b4", "b5")
+"""Approach descriptors (end-effector pose at T/2)."""
+PREHENSION = ("b2", "b3")
+"""Prehension descriptors (end-effector pose at first touch)."""
+
+
+class E2R(NoveltyAlgorithm):
+    """E2R, Algorithm 1 of the paper, as an ask/tell object.
+
+    Each generation g = 1, 2, ...:
+
+    1. **Impatience**: if ``a_s`` is empty and g is a multiple of ``g_i``, the novelty archive is
+       cleared and the population is re-initialised: that ask returns ``mu`` fresh U(-1, 1)
+       genomes (counted in the budget), which are told and become the population; the *next* ask
+       returns generation g's ``lambda_`` offspring. Such a generation has two ask/tell rounds
+       (``next_batch_size`` is ``mu`` for the first one) and never regenerates.
+    2. **Regeneration**: if ``a_s`` is non-empty and g is a multiple of ``g_r``, the population is
+       replaced by ``n_R = max(1, min(mu, |a_s|) // 2)`` successes most novel on approach
+       (novelty(b4) + novelty(b5), each computed within ``a_s`` with k neighbours) plus the
+       ``n_R`` most novel on prehension (novelty(b2) + novelty(b3)) among the remaining ones, so at
+       most ``2 n_R`` distinct individuals; they keep their stored outcomes (no re-evaluation).
+    3. Parents: uniform sample of ``lambda_`` from the population (with replacement only if the
+       population is smaller than ``lambda_``). ``mutateER``: before the first success, Gaussian
+       mutation of every gene (``sigma``); afterwards each offspring gets, with probability
+       ``p_e``, the explore mutation (``sigma_large`` on way-point 1, ``sigma_tiny`` on
+       way-points 2, 3 and the closure gene), otherwise (``p_r = 1 - p_e``) the refine mutation
+       (``sigma_small`` on way-point 1, ``sigma_large`` elsewhere).
+    4. Successes go to ``a_s``; novelty (b1..b5, eligible rows only) of population + offspring
+       against population + offspring + archive; ``n_a`` random offspring archived; multiBCSel over
+       b1..b5 picks ``mu`` survivors.
+
+    Genome layout: [0:n_arm] way-point 1, [n_arm:2 n_arm] way-point 2, [2 n_arm:3 n_arm]
+    way-point 3, then the closure gene; ``n_arm`` defaults to ``(genome_dim - 1) // 3``. Genes past
+    ``3 n_arm`` are mutated like way-points 2 and 3.
+
+    Sigma defaults (genes span [-1, 1]), provisional pending a sweep: ``sigma=0.1`` (before the
+    first success), ``sigma_large=0.2``, ``sigma_small=0.02``, ``sigma_tiny=0.01``.
+
+    Extra public state: ``n_restarts``, ``n_regenerations``, ``last_regeneration`` (rows of
+    ``successes`` that formed the last regenerated population), ``explore_sigma`` and
+    ``refine_sigma`` (genome_dim,) vectors.
+    """
+
+    name: ClassVar[str] = "e2r"
+    descriptor_names: ClassVar[tuple[str, ...]] = ("b1", "b2", "b3", "b4", "b5")
+
+    def __init__(
+        self,
+        genome_dim: int,
+        *,
+        seed: int | np.random.SeedSequence,
+        mu: int = 100,
+        lambda_: int = 50,
+        k: int = 15,
+        n_a: int = 10,
+        p_e: float = 0.5,
+        p_r: float = 0.5,
+        g_i: int = 500,
+        g_r: int = 10,
+        sigma: float = 0.1,
+        sigma_large: float = 0.2,
+        sigma_small: float = 0.02,
+        sigma_tiny: float = 0.01,
+        n_arm: int | None = None,
+        indpb: float = 1.0,
+        knn_backend: str = "auto",
+    ) -> None:
+        base = dict(mu=mu, lambda_=lambda_, k=k, n_a=n_a, sigma=sigma, indpb=indpb, knn_backend=knn_backend)
+        super().__init__(genome_dim, seed=seed, **base)
+        if not (0.0 <= p_e <= 1.0 and abs(p_e + p_r - 1.0) < 1e-9):
+            raise ValueError(f"need 0 <= p_e <= 1 and p_e + p_r == 1, got p_e={p_e}, p_r={p_r}")
+        if int(g_i) < 1 or int(g_r) < 1:
+            raise ValueError(f"g_i and g_r must be >= 1, got {g_i}, {g_r}")
+        self.p_e, self.p_r, self.g_i, self.g_r = float(p_e), float(p_r), int(g_i), int(g_r)
+        self.sigma_large, self.sigma_small, self.sigma_tiny = float(sigma_large), float(sigma_small), float(sigma_tiny)
+        self.n_arm = (self.genome_dim - 1) // 3 if n_arm is None else int(n_arm)
+        self.explore_sigma, self.refine_sigma = explore_refine_sigmas(
+            self.genome_dim, self.n_arm, self.sigma_large, self.sigma_small, self.sigma_tiny
+        )
+        self._restarted_at = 0  # generation of the last impatience restart (0: none)
+        self.n_restarts = 0
+        self.n_regenerations = 0
+        self.last_regeneration = np.zeros(0, np.int64)  # rows of a_s that formed the last regenerated population
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return {
+            **super().config,
+            **{k: getattr(self, k) for k in ("p_e", "p_r", "g_i", "g_r", "sigma_large", "sigma_small", "sigma_tiny")},
+            "n_arm": self.n_arm,
+        }
+
+    # ------------------------------------------------------------------ impatience
+    def _restart_due(self, g: int) -> bool:
+        return len(self._successes) == 0 and g % self.g_i == 0 and self._restarted_at != g
+
+    def _restart(self, g: int) -> None:
+        logger.info("E2R impatience restart at generation %d (no success after %d rollouts)", g, self._n_evaluated)
+        self._archive.clear()
+        self._restarted_at = g
+        self.n_restarts += 1
+
+    # ------------------------------------------------------------------ regeneration
+    def _before_offspring(self, g: int) -> None:
+        if len(self._successes) > 0 and g % self.g_r == 0 and self._restarted_at != g:
+            self.regenerate()
+
+    def regeneration_indices(self) -> np.ndarray:
+        """Rows of ``a_s`` that :meth:`regenerate` would take: approach group first, then prehension."""
+        n_s = len(self._successes)
+        n_r = max(1, min(self.mu, n_s) // 2)
+        desc = self.descriptors(self._successes.outcomes)
+        names = APPROACH + PREHENSION
+        nov = multi_novelty({n: desc[n] for n in names}, {n: desc[n] for n in names}, self.k, True, self.knn_backend)
+        approach = most_novel(nov["b4"] + nov["b5"], n_r)
+        prehension = nov["b2"] + nov["b3"]
+        prehension[approach] = np.nan
+        idx = np.concatenate([approach, most_novel(prehension, n_r)])
+        if len(idx) == 0:  # no success has eligible approach/prehension descriptors (inconsistent outcomes)
+            idx = np.arange(min(n_s, 2 * n_r))
+        return idx
+
+    def regenerate(self) -> None:
+        """Replace the population by the most novel successes (see the class docstring)."""
+        idx = self.regeneration_indices()
+        self._population = np.array(self._successes.genomes[idx])
+        self._pop_outcomes = self._successes.outcomes[idx]
+        self.last_regeneration = idx
+        self.n_regenerations += 1
+        logger.debug("E2R regeneration: %d individuals from %d successes", len(idx), len(self._successes))
+
+    # ------------------------------------------------------------------ mutateER
+    def mutate(self, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``mutateER``: Gaussian before the first success, then explore (prob. p_e) or refine."""
+        rng = self._rng["mutation"]
+        if len(self._successes) == 0:
+            return gaussian_mutation(parents, self.sigma, rng, self.indpb), np.full(len(parents), OP_GAUSSIAN, np.int8)
+        explore = rng.random(len(parents)) < self.p_e
+        sigma = np.where(explore[:, None], self.explore_sigma, self.refine_sigma)
+        ops = np.where(explore, OP_EXPLORE, OP_REFINE).astype(np.int8)
+        return gaussian_mutation(parents, sigma, rng, self.indpb), ops
+
+    # ------------------------------------------------------------------ checkpointing
+    def _extra_state(self) -> dict[str, Any]:
+        return {
+            **super()._extra_state(),
+            "e2r": {
+                "restarted_at": self._restarted_at,
+                "n_restarts": self.n_restarts,
+                "n_regenerations": self.n_regenerations,
+                "last_regeneration": self.last_regeneration.copy(),
+            },
+        }
+
+    def _load_extra_state(self, state: Mapping[str, Any]) -> None:
+        super()._load_extra_state(state)
+        e = state["e2r"]
+        self._restarted_at, self.n_restarts = int(e["restarted_at"]), int(e["n_restarts"])
+        self.n_regenerations = int(e["n_regenerations"])
+        self.last_regeneration = np.array(e["last_regeneration"], np.int64)

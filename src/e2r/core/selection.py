@@ -1,0 +1,75 @@
+"""Selection operators over index sets. Every function takes an explicit ``numpy.random.Generator``.
+
+Novelty arrays use NaN for "descriptor ineligible for this individual" (see
+:func:`e2r.core.novelty.multi_novelty`); such entries are never chosen on that descriptor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+
+def sample_indices(n_pool: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n,) indices drawn uniformly from ``range(n_pool)``: without replacement when
+    ``n <= n_pool``, with replacement otherwise (e.g. a regenerated population smaller than lambda)."""
+    if n_pool < 1:
+        raise ValueError("cannot sample from an empty pool")
+    return rng.choice(n_pool, size=n, replace=n > n_pool).astype(np.int64)
+
+
+def refill(selected: np.ndarray, n: int, n_pool: int, rng: np.random.Generator) -> np.ndarray:
+    """Pad ``selected`` up to ``n`` indices with copies of uniformly drawn selected members
+    (GB's ``REFILL_POP = 'copies'``). If nothing was selected, fall back to a uniform sample of the
+    whole pool (:func:`sample_indices`) so that the population never becomes empty."""
+    selected = np.asarray(selected, dtype=np.int64)
+    if len(selected) >= n:
+        return selected[:n]
+    if len(selected) == 0:
+        return sample_indices(n_pool, n, rng)
+    extra = selected[rng.integers(len(selected), size=n - len(selected))]
+    return np.concatenate([selected, extra])
+
+
+def most_novel(novelty: np.ndarray, n: int) -> np.ndarray:
+    """Indices of the (at most) ``n`` highest novelties, descending; NaN never selected; ties go to
+    the lower index."""
+    novelty = np.asarray(novelty, dtype=np.float64)
+    ok = np.nonzero(~np.isnan(novelty))[0]
+    order = ok[np.argsort(-novelty[ok], kind="stable")]
+    return order[:n]
+
+
+def multi_bc_select(novelty: Mapping[str, np.ndarray], n: int, rng: np.random.Generator) -> np.ndarray:
+    """NSMBS's ``multiBCSel`` (GB ``select_n_multi_bd_tournsize``, ``tournsize='max'``).
+
+    ``novelty``: descriptor name -> (N,) novelty of the pool, NaN where ineligible. Picks up to
+    ``n`` distinct pool indices one at a time: each pick draws a descriptor uniformly among those
+    that still have an eligible remaining candidate, then takes that descriptor's most novel
+    remaining candidate. Stops early when no remaining candidate has any eligible descriptor, so the
+    result may be shorter than ``n`` (see :func:`refill`); all-ineligible individuals are never
+    picked. Returns (<= n,) int64 indices in pick order.
+    """
+    names = list(novelty)
+    if not names:
+        return np.zeros(0, np.int64)
+    size = len(novelty[names[0]])
+    orders = [most_novel(novelty[name], size) for name in names]
+    heads = [0] * len(names)
+    taken = np.zeros(size, bool)
+    picks: list[int] = []
+    while len(picks) < n:
+        live = []
+        for j, order in enumerate(orders):  # advance past candidates taken on other descriptors
+            while heads[j] < len(order) and taken[order[heads[j]]]:
+                heads[j] += 1
+            if heads[j] < len(order):
+                live.append(j)
+        if not live:
+            break
+        j = live[int(rng.integers(len(live)))]
+        i = int(orders[j][heads[j]])
+        taken[i] = True
+        picks.append(i)
+    return np.asarray(picks, dtype=np.int64)

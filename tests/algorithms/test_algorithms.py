@@ -1,0 +1,395 @@
+"""Ask/tell algorithms on a toy, deterministic, simulator-free outcome function."""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from e2r.algorithms import ALGORITHMS, E2R, NS, NSMBS, OPERATORS, RandomSearch
+from e2r.algorithms.base import OP_EXPLORE, OP_GAUSSIAN, OP_REFINE
+from e2r.core.novelty import multi_novelty
+from e2r.core.selection import most_novel, multi_bc_select
+from e2r.outcome import apply_eligibility, canonical_quaternion, empty_outcomes
+
+DIM = 10  # 3 way-points of 3 genes + closure gene
+T = 4
+SMALL = dict(mu=12, lambda_=8, seed=0)
+CLASSES = [RandomSearch, NS, NSMBS, E2R]
+
+
+def toy_outcomes(genomes: np.ndarray, succeed: bool = True):
+    """Deterministic fake rollouts: invalid if g0 > 0.9, touched if |g1| < 0.5, success if also g2 > 0.2."""
+    g = np.asarray(genomes)
+    n = len(g)
+    out = empty_outcomes(n, T)
+    out.valid[:] = g[:, 0] <= 0.9
+    out.touched[:] = out.valid & (np.abs(g[:, 1]) < 0.5)
+    out.success[:] = out.touched & (g[:, 2] > 0.2) & succeed
+    out.t_touch[out.touched] = 2
+    out.b1[:] = g[:, 0:3]
+    out.b2[:] = g[:, 3:6]
+    out.b3[:] = canonical_quaternion(np.c_[g[:, 6:9], np.full(n, 2.0)])
+    out.b4[:] = 0.5 * g[:, 0:3] + g[:, 9:10]
+    out.b5[:] = canonical_quaternion(np.c_[g[:, 3:6], np.full(n, 1.5)])
+    out.ee_path[:] = g[:, None, :3]
+    return apply_eligibility(out)
+
+
+def run(algo, n_steps: int, succeed_after: int = 0, log: list | None = None):
+    """``n_steps`` ask/tell rounds; successes allowed once ``n_evaluated >= succeed_after``."""
+    for _ in range(n_steps):
+        x = algo.ask()
+        if log is not None:
+            log.append(x)
+        algo.tell(x, toy_outcomes(x, succeed=algo.n_evaluated >= succeed_after))
+    return algo
+
+
+def json_npz_roundtrip(state: dict) -> dict:
+    """Serialise as a JSON document plus an ``.npz`` of its arrays (allow_pickle=False), and back."""
+    arrays: dict[str, np.ndarray] = {}
+
+    def enc(x):
+        if isinstance(x, np.ndarray):
+            key = f"a{len(arrays)}"
+            arrays[key] = x
+            return {"__array__": key}
+        if isinstance(x, dict):
+            assert all(isinstance(k, str) for k in x)
+            return {k: enc(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [enc(v) for v in x]
+        assert type(x) in (int, float, str, bool), type(x)
+        return x
+
+    text = json.dumps(enc(state))
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    buf.seek(0)
+    npz = np.load(buf, allow_pickle=False)
+
+    def dec(x):
+        if isinstance(x, dict):
+            return npz[x["__array__"]] if set(x) == {"__array__"} else {k: dec(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [dec(v) for v in x]
+        return x
+
+    return dec(json.loads(text))
+
+
+# ---------------------------------------------------------------------------------- protocol
+@pytest.mark.parametrize("cls", CLASSES)
+def test_ask_sizes_bounds_and_counters(cls):
+    algo = cls(DIM, **SMALL)
+    assert algo.next_batch_size == 12
+    x = algo.ask()
+    assert x.shape == (12, DIM) and x.dtype == np.float64 and np.abs(x).max() <= 1
+    assert algo.next_batch_size == 12  # pending batch
+    info = algo.tell(x, toy_outcomes(x))
+    assert algo.generation == 0 and algo.n_evaluated == 12
+    assert np.all(info["operator"] == OPERATORS.index("init"))
+    for gen in range(1, 4):
+        assert algo.next_batch_size == 8
+        x = algo.ask()
+        assert x.shape == (8, DIM) and np.abs(x).max() <= 1
+        info = algo.tell(x, toy_outcomes(x))
+        assert algo.generation == gen and algo.n_evaluated == 12 + 8 * gen
+        assert info["rollout_index"].tolist() == list(range(12 + 8 * (gen - 1), 12 + 8 * gen))
+        for key in ("success", "survived", "archived"):
+            assert info[key].shape == (8,) and info[key].dtype == bool
+        assert len(algo.population) == 12
+    assert sorted(ALGORITHMS) == ["e2r", "ns", "nsmbs", "random"] and ALGORITHMS[cls.name] is cls
+
+
+@pytest.mark.parametrize("cls", CLASSES)
+def test_alternation_guard(cls):
+    algo = cls(DIM, **SMALL)
+    with pytest.raises(RuntimeError, match="call ask"):
+        algo.tell(np.zeros((12, DIM)), toy_outcomes(np.zeros((12, DIM))))
+    x = algo.ask()
+    with pytest.raises(RuntimeError, match="twice"):
+        algo.ask()
+    algo.tell(x, toy_outcomes(x))
+    with pytest.raises(RuntimeError):
+        algo.tell(x, toy_outcomes(x))
+
+
+@pytest.mark.parametrize("cls", CLASSES)
+def test_shape_checks(cls):
+    algo = cls(DIM, **SMALL)
+    x = algo.ask()
+    with pytest.raises(ValueError, match=r"\(12, 10\)"):
+        algo.tell(x[:5], toy_outcomes(x[:5]))
+    with pytest.raises(ValueError, match=r"\(12, 10\)"):
+        algo.tell(x[:, :9], toy_outcomes(x))
+    with pytest.raises(ValueError, match=r"outcomes\.valid"):
+        algo.tell(x, toy_outcomes(x[:11]))
+    with pytest.raises(ValueError, match=r"\[-1, 1\]"):
+        algo.tell(x * 3, toy_outcomes(x))
+    with pytest.raises(TypeError):
+        algo.tell(x, {"valid": np.ones(12, bool)})
+    algo.tell(x, toy_outcomes(x))  # still pending after the failed attempts
+
+
+def test_constructor_validation():
+    with pytest.raises(TypeError):
+        E2R(DIM, seed=1.5)
+    with pytest.raises(ValueError):
+        E2R(DIM, seed=0, p_e=0.7, p_r=0.5)
+    with pytest.raises(ValueError):
+        NS(DIM, seed=0, archive_mode="best")
+    with pytest.raises(ValueError):
+        NSMBS(DIM, seed=0, knn_backend="faiss")
+
+
+@pytest.mark.parametrize("cls", CLASSES)
+def test_seed_reproducibility(cls):
+    logs = [[], [], []]
+    run(cls(DIM, mu=12, lambda_=8, seed=5), 6, log=logs[0])
+    run(cls(DIM, mu=12, lambda_=8, seed=np.random.SeedSequence(5)), 6, log=logs[1])
+    run(cls(DIM, mu=12, lambda_=8, seed=6), 6, log=logs[2])
+    assert all(np.array_equal(a, b) for a, b in zip(logs[0], logs[1]))
+    assert not np.array_equal(logs[0][0], logs[2][0])
+
+
+# ---------------------------------------------------------------------------------- checkpointing
+def assert_same_future(a, b, n_steps: int, succeed_after: int = 0):
+    la, lb = [], []
+    run(a, n_steps, succeed_after, la)
+    run(b, n_steps, succeed_after, lb)
+    for x, y in zip(la, lb):
+        assert x.shape == y.shape and np.array_equal(x, y)
+    assert a.n_evaluated == b.n_evaluated and a.generation == b.generation
+    assert np.array_equal(a.successes.genomes, b.successes.genomes)
+    assert np.array_equal(a.population, b.population)
+
+
+@pytest.mark.parametrize("cls", CLASSES)
+def test_state_dict_round_trip(cls):
+    algo = run(cls(DIM, **SMALL), 6)
+    fresh = cls(DIM, **{**SMALL, "seed": 99})  # the seed is irrelevant once the state is loaded
+    fresh.load_state_dict(json_npz_roundtrip(algo.state_dict()))
+    assert_same_future(algo, fresh, 8)
+
+
+@pytest.mark.parametrize("cls", CLASSES)
+def test_state_dict_round_trip_between_ask_and_tell(cls):
+    algo = run(cls(DIM, **SMALL), 3)
+    x = algo.ask()
+    fresh = cls(DIM, **SMALL)
+    fresh.load_state_dict(json_npz_roundtrip(algo.state_dict()))
+    assert np.array_equal(fresh.pending_genomes, x)
+    with pytest.raises(RuntimeError):
+        fresh.ask()
+    algo.tell(x, toy_outcomes(x))
+    fresh.tell(x, toy_outcomes(x))
+    assert_same_future(algo, fresh, 4)
+
+
+def test_e2r_state_round_trip_after_restart_and_regeneration():
+    kw = dict(mu=12, lambda_=8, seed=3, g_i=3, g_r=2)
+    algo = E2R(DIM, **kw)
+    # no success before 60 evaluations: restart at generation 3, then successes and regenerations
+    run(algo, 14, succeed_after=60)
+    assert algo.n_restarts >= 1 and algo.n_regenerations >= 1 and len(algo.successes) > 0
+    fresh = E2R(DIM, **kw)
+    fresh.load_state_dict(json_npz_roundtrip(algo.state_dict()))
+    assert fresh.n_restarts == algo.n_restarts and np.array_equal(fresh.last_regeneration, algo.last_regeneration)
+    assert_same_future(algo, fresh, 10, succeed_after=60)
+    with pytest.raises(ValueError, match="config"):
+        E2R(DIM, **{**kw, "g_r": 5}).load_state_dict(algo.state_dict())
+    with pytest.raises(ValueError):
+        NSMBS(DIM, mu=12, lambda_=8, seed=0).load_state_dict(algo.state_dict())
+
+
+# ---------------------------------------------------------------------------------- archives
+@pytest.mark.parametrize("cls", CLASSES)
+def test_success_archive_holds_every_success(cls):
+    algo = cls(DIM, **SMALL)
+    genomes, rollout, gens = [], [], []
+    for _ in range(8):
+        x = algo.ask()
+        out = toy_outcomes(x)
+        gen = algo.generation + (algo.population_outcomes is not None)
+        info = algo.tell(x, out)
+        assert np.array_equal(info["success"], out.success)
+        genomes.append(x[out.success])
+        rollout.append(info["rollout_index"][out.success])
+        gens += [gen] * int(out.success.sum())
+    a_s = algo.successes
+    assert np.array_equal(a_s.genomes, np.concatenate(genomes))
+    assert np.array_equal(a_s.rollout_index, np.concatenate(rollout))
+    assert a_s.generation.tolist() == gens
+    assert a_s.outcomes.success.all() and len(a_s.outcomes) == len(a_s)
+    np.testing.assert_array_equal(a_s.outcomes.b2, toy_outcomes(a_s.genomes).b2)
+
+
+@pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
+def test_novelty_archive_gets_n_a_random_valid_offspring(cls):
+    algo = run(cls(DIM, mu=12, lambda_=8, n_a=3, seed=1), 1)
+    x = algo.ask()
+    out = toy_outcomes(x)
+    info = algo.tell(x, out)
+    assert info["archived"].sum() == min(3, out.valid.sum())
+    assert out.valid[info["archived"]].all()
+    arch = algo.archive
+    assert all(len(v) == info["archived"].sum() for v in arch.values())
+    assert set(arch) == set(algo.descriptor_names)
+
+
+@pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
+def test_invalid_rollouts_never_selected(cls):
+    algo = cls(DIM, **SMALL)
+    for _ in range(5):
+        x = algo.ask()
+        algo.tell(x, toy_outcomes(x))
+        assert algo.population_outcomes.valid.all() or algo.generation == 0
+    # an all-invalid batch does not break anything
+    x = algo.ask()
+    out = toy_outcomes(x)
+    out.valid[:] = False
+    info = algo.tell(x, apply_eligibility(out))
+    assert not info["survived"].any() and not info["archived"].any()
+    assert all(np.isnan(v).all() for v in info["novelty"].values())
+    assert len(algo.population) == 12
+
+
+def test_random_survivors_are_a_sample_of_the_pool():
+    algo = run(RandomSearch(DIM, **SMALL), 1)
+    pop = algo.population.copy()
+    x = algo.ask()
+    algo.tell(x, toy_outcomes(x))
+    pool = np.concatenate([pop, x])
+    rows = [np.nonzero((pool == p).all(axis=1))[0] for p in algo.population]
+    assert all(len(r) for r in rows)
+    assert len({int(r[0]) for r in rows}) == 12  # no copies
+
+
+def test_ns_descriptor_concatenates_with_zeros():
+    x = np.array([[0.0, 0.0, 0.5] + [0.1] * 7, [0.0, 0.9, 0.5] + [0.1] * 7, [0.95] + [0.0] * 9])
+    out = toy_outcomes(x)  # success, valid-not-touched, invalid
+    bd = NS(DIM, seed=0).descriptors(out)["ns"]
+    assert bd.shape == (3, 17)  # 3 + 3 + 4 + 3 + 4
+    np.testing.assert_array_equal(bd[0], np.concatenate([out.b1[0], out.b2[0], out.b3[0], out.b4[0], out.b5[0]]))
+    np.testing.assert_array_equal(bd[1], np.concatenate([out.b1[1], np.zeros(14)]))
+    assert np.isnan(bd[2]).all()
+
+
+@pytest.mark.parametrize("archive_mode", ["random", "novelty"])
+def test_ns_survivors_are_most_novel(archive_mode):
+    algo = run(NS(DIM, **SMALL, n_a=3, archive_mode=archive_mode), 4)
+    pop, pop_out, arch = algo.population.copy(), algo.population_outcomes, algo.archive["ns"].copy()
+    x = algo.ask()
+    out = toy_outcomes(x)
+    info = algo.tell(x, out)
+    pool = np.concatenate([pop, x])
+    bd = algo.descriptors(type(out).concatenate([pop_out, out]))["ns"]
+    nov = multi_novelty({"ns": bd}, {"ns": np.concatenate([bd, arch])}, 15, True)["ns"]
+    np.testing.assert_allclose(info["novelty"]["ns"], nov[12:])
+    np.testing.assert_array_equal(algo.population, pool[most_novel(nov, 12)])
+    if archive_mode == "novelty":
+        np.testing.assert_array_equal(np.nonzero(info["archived"])[0], np.sort(most_novel(nov[12:], 3)))
+
+
+@pytest.mark.parametrize("cls", [NSMBS, E2R])
+def test_multi_descriptor_survivors_follow_multi_bc_select(cls):
+    algo = run(cls(DIM, **SMALL), 4)
+    pop, pop_out, arch = algo.population.copy(), algo.population_outcomes, algo.archive
+    arch = {n: v.copy() for n, v in arch.items()}
+    x = algo.ask()
+    sel_rng = np.random.Generator(np.random.PCG64())
+    sel_rng.bit_generator.state = algo.state_dict()["rng"]["selection"]
+    out = toy_outcomes(x)
+    info = algo.tell(x, out)
+    desc = algo.descriptors(type(out).concatenate([pop_out, out]))
+    assert list(desc) == list(cls.descriptor_names)
+    nov = multi_novelty(desc, {n: np.concatenate([d, arch[n]]) for n, d in desc.items()}, 15, True)
+    for n in desc:
+        np.testing.assert_allclose(info["novelty"][n], nov[n][12:])
+    picked = multi_bc_select(nov, 12, sel_rng)
+    assert len(picked) == 12
+    np.testing.assert_array_equal(algo.population, np.concatenate([pop, x])[picked])
+
+
+# ---------------------------------------------------------------------------------- E2R specifics
+def test_e2r_impatience_restart_batches():
+    algo = E2R(DIM, mu=12, lambda_=8, seed=0, g_i=3, g_r=2)
+    sizes, gens = [], []
+    for _ in range(10):
+        predicted = algo.next_batch_size
+        x = algo.ask()
+        assert len(x) == predicted
+        if len(x) == 12 and algo.generation > 0:
+            assert len(algo.archive.get("b1", [])) == 0  # the novelty archive was reset
+        algo.tell(x, toy_outcomes(x, succeed=False))
+        sizes.append(len(x))
+        gens.append(algo.generation)
+    # init, g1, g2, restart(g3), g3, g4, g5, restart(g6), g6, g7
+    assert sizes == [12, 8, 8, 12, 8, 8, 8, 12, 8, 8]
+    assert gens == [0, 1, 2, 2, 3, 4, 5, 5, 6, 7]
+    assert algo.n_restarts == 2 and algo.n_regenerations == 0 and algo.n_evaluated == 12 * 3 + 8 * 7
+
+
+def test_e2r_no_restart_once_a_success_exists():
+    algo = run(E2R(DIM, mu=12, lambda_=8, seed=0, g_i=2, g_r=1000), 8)
+    assert len(algo.successes) > 0 and algo.n_restarts == 0
+
+
+def test_e2r_regeneration_picks_most_novel_successes():
+    algo = run(E2R(DIM, mu=12, lambda_=8, seed=4, g_r=3), 3)  # initial population, generations 1, 2
+    n_s = len(algo.successes)
+    assert n_s >= 2
+    x = algo.ask()  # generation 3: regenerate, then offspring
+    assert algo.n_regenerations == 1
+    idx = algo.last_regeneration
+    n_r = max(1, min(12, n_s) // 2)
+    assert len(idx) == min(2 * n_r, n_s) and len(set(idx.tolist())) == len(idx)
+    np.testing.assert_array_equal(algo.population, algo.successes.genomes[idx])
+    assert algo.population_outcomes.success.all()
+    out = algo.successes.outcomes
+    d = {n: getattr(out, n) for n in ("b2", "b3", "b4", "b5")}
+    nov = multi_novelty(d, d, 15, True)
+    approach = most_novel(nov["b4"] + nov["b5"], n_r)
+    np.testing.assert_array_equal(idx[:n_r], approach)
+    prehension = nov["b2"] + nov["b3"]
+    prehension[approach] = np.nan
+    np.testing.assert_array_equal(idx[n_r:], most_novel(prehension, n_r))
+    # the offspring descend from the regenerated population (refine/explore mutations)
+    info = algo.tell(x, toy_outcomes(x))
+    assert set(info["operator"].tolist()) <= {OP_EXPLORE, OP_REFINE}
+    assert algo.n_evaluated == 12 + 3 * 8  # regenerated individuals are not re-evaluated
+
+
+def test_e2r_mutate_er_block_sigmas():
+    algo = E2R(DIM, seed=0)
+    parents = np.zeros((4000, DIM))
+    children, ops = algo.mutate(parents)
+    assert np.all(ops == OP_GAUSSIAN)  # before any success
+    np.testing.assert_allclose(children.std(axis=0), 0.1, rtol=0.1)
+    run(algo, 1)
+    assert len(algo.successes) > 0
+    children, ops = algo.mutate(parents)
+    explore, refine = ops == OP_EXPLORE, ops == OP_REFINE
+    assert explore.sum() + refine.sum() == 4000 and 0.45 < explore.mean() < 0.55
+    wp1, rest = slice(0, 3), slice(3, DIM)
+    np.testing.assert_allclose(children[explore][:, wp1].std(axis=0), 0.2, rtol=0.1)
+    np.testing.assert_allclose(children[explore][:, rest].std(axis=0), 0.01, rtol=0.1)
+    np.testing.assert_allclose(children[refine][:, wp1].std(axis=0), 0.02, rtol=0.1)
+    np.testing.assert_allclose(children[refine][:, rest].std(axis=0), 0.2, rtol=0.1)
+
+
+def test_e2r_genome_layout_and_custom_n_arm():
+    assert E2R(22, seed=0).n_arm == 7
+    algo = E2R(23, seed=0, n_arm=7)  # e.g. an extra primitive gene after the closure gene
+    assert algo.explore_sigma[:7].tolist() == [0.2] * 7 and algo.explore_sigma[7:].tolist() == [0.01] * 16
+
+
+def test_no_pybullet_import():
+    code = "import e2r.algorithms, e2r.core, sys; assert 'pybullet' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)

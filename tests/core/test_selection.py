@@ -1,0 +1,140 @@
+"""Selection (multiBCSel and friends), variation operators and the array stores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from e2r.core.archive import ArrayStore, SuccessArchive
+from e2r.core.operators import explore_refine_sigmas, gaussian_mutation, uniform_genomes
+from e2r.core.selection import most_novel, multi_bc_select, refill, sample_indices
+from e2r.outcome import apply_eligibility, empty_outcomes
+
+
+def rng(seed: int = 0) -> np.random.Generator:
+    return np.random.default_rng(seed)
+
+
+# ---------------------------------------------------------------------------------- multiBCSel
+def test_multi_bc_select_single_descriptor_is_truncation():
+    nov = rng().random(50)
+    nov[[3, 9]] = np.nan
+    picked = multi_bc_select({"b1": nov}, 20, rng())
+    assert np.array_equal(picked, most_novel(nov, 20))
+    assert np.array_equal(picked, np.argsort(-np.nan_to_num(nov, nan=-1))[:20])
+
+
+def test_multi_bc_select_no_duplicates_and_never_all_ineligible():
+    g = rng(1)
+    n = 300
+    nov = {name: g.random(n) for name in ("b1", "b2", "b3", "b4", "b5")}
+    dead = g.random(n) < 0.3  # ineligible on every descriptor (invalid rollouts)
+    for name, v in nov.items():
+        if name != "b1":  # b1: every valid rollout; the others: a random subset of them
+            v[g.random(n) < 0.5] = np.nan
+        v[dead] = np.nan
+    picked = multi_bc_select(nov, 150, g)
+    assert len(picked) == len(set(picked.tolist()))
+    assert not dead[picked].any()
+    # asking for more than the eligible candidates stops early
+    picked_all = multi_bc_select(nov, n, g)
+    assert set(picked_all.tolist()) == set(np.nonzero(~dead)[0].tolist())
+
+
+def test_multi_bc_select_takes_most_novel_per_descriptor_and_splits_evenly():
+    g = rng(2)
+    n = 400
+    a = np.full(n, np.nan)
+    b = np.full(n, np.nan)
+    on_a = g.random(n) < 0.5
+    a[on_a] = g.random(on_a.sum())
+    b[~on_a] = g.random((~on_a).sum())
+    picked = multi_bc_select({"a": a, "b": b}, 100, g)
+    from_a, from_b = picked[on_a[picked]], picked[~on_a[picked]]
+    # each descriptor's picks are its most novel candidates, in order
+    assert np.array_equal(from_a, most_novel(a, len(from_a)))
+    assert np.array_equal(from_b, most_novel(b, len(from_b)))
+    assert 35 <= len(from_a) <= 65  # uniform descriptor choice: about half each
+
+
+def test_multi_bc_select_descriptor_choice_is_not_proportional():
+    # 10 candidates on "rare", 290 on "common": the first 20 picks still split about evenly
+    g = rng(3)
+    rare = np.full(300, np.nan)
+    rare[:10] = 1.0 + g.random(10)
+    common = np.full(300, np.nan)
+    common[10:] = g.random(290)
+    nov = {"rare": rare, "common": common}
+    counts = [np.sum(multi_bc_select(nov, 10, np.random.default_rng(s)) < 10) for s in range(200)]
+    assert 4.0 < np.mean(counts) < 6.0
+
+
+def test_multi_bc_select_deterministic_given_rng():
+    nov = {"x": rng(4).random(80), "y": rng(5).random(80)}
+    assert np.array_equal(multi_bc_select(nov, 40, rng(7)), multi_bc_select(nov, 40, rng(7)))
+
+
+def test_refill_and_sample_indices():
+    g = rng(6)
+    out = refill(np.array([4, 2]), 6, 10, g)
+    assert out[:2].tolist() == [4, 2] and set(out.tolist()) <= {2, 4} and len(out) == 6
+    assert len(refill(np.zeros(0, np.int64), 5, 3, g)) == 5  # nothing selected: sample the pool
+    s = sample_indices(10, 10, g)
+    assert sorted(s.tolist()) == list(range(10))  # without replacement when possible
+    assert len(sample_indices(3, 8, g)) == 8
+    with pytest.raises(ValueError):
+        sample_indices(0, 1, g)
+
+
+# ---------------------------------------------------------------------------------- operators
+def test_gaussian_mutation_clips_and_uses_per_gene_sigma():
+    g = rng(8)
+    x = np.zeros((20000, 4))
+    y = gaussian_mutation(x, np.array([0.0, 0.01, 0.1, 5.0]), g)
+    assert y.shape == x.shape and np.all(np.abs(y) <= 1.0)
+    assert np.all(y[:, 0] == 0.0)
+    np.testing.assert_allclose(y[:, 1:3].std(axis=0), [0.01, 0.1], rtol=0.05)
+    assert np.mean(np.abs(y[:, 3]) == 1.0) > 0.8  # clipped, not wrapped
+    z = gaussian_mutation(x, 0.1, g, indpb=0.3)
+    assert 0.25 < np.mean(z != 0.0) < 0.35
+
+
+def test_uniform_genomes_and_sigmas():
+    u = uniform_genomes(1000, 7, rng(9))
+    assert u.shape == (1000, 7) and u.min() >= -1 and u.max() <= 1 and u.std() > 0.5
+    explore, refine = explore_refine_sigmas(10, 3, 0.2, 0.02, 0.01)
+    assert explore.tolist() == [0.2] * 3 + [0.01] * 7
+    assert refine.tolist() == [0.02] * 3 + [0.2] * 7
+    with pytest.raises(ValueError):
+        explore_refine_sigmas(5, 2, 0.2, 0.02, 0.01)
+
+
+# ---------------------------------------------------------------------------------- stores
+def test_array_store_growth_and_state():
+    s = ArrayStore()
+    for i in range(40):
+        s.append({"x": np.full((3, 2), i, float), "i": np.full(3, i)})
+    assert len(s) == 120 and s["x"].shape == (120, 2) and s["i"][-1] == 39
+    with pytest.raises(ValueError):
+        s["x"][0] = 1  # read-only views
+    with pytest.raises(ValueError):
+        s.append({"x": np.zeros((1, 2))})
+    t = ArrayStore()
+    t.load_state_dict(s.state_dict())
+    assert np.array_equal(t["x"], s["x"]) and len(t) == 120
+
+
+def test_success_archive():
+    a = SuccessArchive(5)
+    assert a.genomes.shape == (0, 5) and len(a.outcomes) == 0
+    out = empty_outcomes(3, 4)
+    out.valid[:] = out.touched[:] = out.success[:] = True
+    out.b1[:] = 1.0
+    apply_eligibility(out)
+    a.add(np.zeros((3, 5)), out, np.array([7, 8, 9]), 2)
+    a.add(np.ones((1, 5)), out[[1]], np.array([12]), 3)
+    assert a.rollout_index.tolist() == [7, 8, 9, 12] and a.generation.tolist() == [2, 2, 2, 3]
+    assert a.outcomes.b1.shape == (4, 3) and a.outcomes.ee_path.shape == (4, 4, 3)
+    b = SuccessArchive(5)
+    b.load_state_dict(a.state_dict())
+    assert np.array_equal(b.genomes, a.genomes) and np.array_equal(b.outcomes.b1, a.outcomes.b1)
