@@ -1,4 +1,4 @@
-"""Command line: ``e2r robots | objects | rollout``.
+"""Command line: ``e2r robots | objects | rollout | run``.
 
 User errors print one line (``e2r: error: ...``) and exit with status 2, without a traceback.
 """
@@ -62,6 +62,106 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+HYPER_FLAGS = {  # flag -> algorithm keyword
+    "mu": "mu", "lambda": "lambda_", "k": "k", "n_a": "n_a", "p_e": "p_e", "g_i": "g_i", "g_r": "g_r", "sigma": "sigma",
+}
+RUN_KEYS = ("robot", "object", "algo", "budget", "seed", "checkpoint_every")
+
+
+def _parse_value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _read_toml(path: str) -> dict:
+    import tomllib
+
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise E2RError(f"config file not found: {p}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise E2RError(f"config file {p} is not valid TOML: {exc}") from None
+    unknown = sorted(set(doc) - set(RUN_KEYS) - {"params"})
+    if unknown:
+        raise E2RError(f"config file {p}: unknown key(s) {unknown}; valid: {', '.join(RUN_KEYS)} and a [params] table")
+    if not isinstance(doc.get("params", {}), dict):
+        raise E2RError(f"config file {p}: 'params' must be a table of hyper-parameters")
+    return doc
+
+
+def _run_config(args: argparse.Namespace):
+    from e2r.run import RunConfig
+
+    doc: dict = {"params": {}}
+    if args.config:
+        doc.update(_read_toml(args.config))
+    for key in RUN_KEYS:
+        v = getattr(args, key)
+        if v is not None:
+            doc[key] = v
+    params = dict(doc.get("params", {}))
+    for flag, kw in HYPER_FLAGS.items():
+        v = getattr(args, flag)
+        if v is not None:
+            params[kw] = v
+    for item in args.set or []:
+        if "=" not in item:
+            raise E2RError(f"--set expects NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        params[k.strip()] = _parse_value(v.strip())
+    doc["params"] = params
+    try:
+        return RunConfig(**doc)
+    except TypeError as exc:
+        raise E2RError(f"bad run configuration: {exc}") from None
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import time as _time
+
+    from e2r.run import load_run_config, run
+
+    if args.resume:
+        out = Path(args.resume)
+        cfg = load_run_config(out)
+        changed = [k for k in RUN_KEYS if k not in ("budget", "checkpoint_every") and getattr(args, k) is not None]
+        changed += [f"--{f}" for f in HYPER_FLAGS if getattr(args, f) is not None] + (["--set"] if args.set else [])
+        if changed or args.config:
+            raise E2RError(f"--resume continues {out} with its own config.json; drop {', '.join(changed) or '--config'} "
+                           "(only --budget may change)")
+        if args.budget is not None:
+            cfg.budget = args.budget
+        resume = True
+    else:
+        cfg = _run_config(args)
+        stamp = _time.strftime("%Y%m%d-%H%M%S")
+        out = Path(args.out) if args.out else Path("runs") / f"{stamp}_{cfg.algo}_{cfg.robot}_{cfg.object}_s{cfg.seed}"
+        resume = False
+    _add_file_log(out)
+    try:
+        summary = run(cfg, out, resume=resume, force=args.force, progress=not args.no_progress)
+    except KeyboardInterrupt as exc:
+        print(f"e2r: {exc or 'interrupted'}", file=sys.stderr)
+        return 130
+    print(json.dumps({"out": str(out), **{k: summary[k] for k in ("rollouts", "successes", "first_success_rollout", "wall_s")}}))
+    return 0
+
+
+def _add_file_log(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(out / "run.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logging.getLogger().addHandler(handler)
+    logging.getLogger("e2r").setLevel(min(logging.getLogger("e2r").getEffectiveLevel(), logging.INFO))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet (E2R).")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -77,6 +177,24 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--random", metavar="N", type=int, help="N uniform random genomes")
     ro.add_argument("--seed", type=int, default=0, help="seed of --random")
     ro.set_defaults(func=_cmd_rollout)
+    rn = sub.add_parser("run", help="search for grasps; writes a repertoire into --out",
+                        description="Run an algorithm; defaults: e2r on kuka_claw + pb_mug, 1000 rollouts, seed 0.")
+    rn.add_argument("--robot")
+    rn.add_argument("--object")
+    rn.add_argument("--algo", choices=["e2r", "nsmbs", "ns", "random"])
+    rn.add_argument("--budget", type=int, help="rollouts, initial population included (default 1000)")
+    rn.add_argument("--seed", type=int)
+    rn.add_argument("--out", help="run directory (default runs/<time>_<algo>_<robot>_<object>_s<seed>)")
+    rn.add_argument("--config", metavar="FILE.toml", help="run configuration; flags override it")
+    rn.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    rn.add_argument("--force", action="store_true", help="overwrite the run already in --out")
+    rn.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, help="generations between checkpoints (5)")
+    for flag, kw in HYPER_FLAGS.items():
+        rn.add_argument(f"--{flag.replace('_', '-')}", dest=flag, type=float if flag in ("p_e", "sigma") else int,
+                        help=f"hyper-parameter {kw}")
+    rn.add_argument("--set", action="append", metavar="NAME=VALUE", help="any other hyper-parameter (repeatable)")
+    rn.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rn.set_defaults(func=_cmd_run)
     return parser
 
 

@@ -1,0 +1,102 @@
+"""The output repertoire: every successful rollout of a run, readable without e2r.
+
+``DIR/repertoire.npz`` (numpy ``.npz``, no pickle; ``n`` successes, ``d`` genes) holds:
+
+================== ============ ===========================================================
+key                shape/dtype  content
+================== ============ ===========================================================
+genome             (n, d) f8    the genome in [-1, 1] (re-evaluating it reproduces the grasp)
+rollout_index      (n,) i8      0-based index of the rollout in the run (budget order)
+generation         (n,) i8      generation in which it was evaluated (0 = initial population)
+t_touch, t_close   (n,) i8      control steps of the first touch and of the closing start
+b1, b2, b4         (n, 3) f8    object position at T; end-effector position at t_touch, at T/2 (m)
+b3, b5             (n, 4) f8    end-effector orientation (x, y, z, w; w >= 0) at t_touch, at T/2
+contact_point      (n, 3) f8    first gripper-object contact point, object frame (m)
+lift               (n,) f8      object height above its resting height at T (m)
+table_contact      (n,) bool    the robot touched the table during the episode
+ee_path            (m, 3) f4    end-effector positions up to t_touch, all successes concatenated
+ee_path_offsets    (n + 1,) i8  success i's path is ``ee_path[offsets[i]:offsets[i + 1]]``
+================== ============ ===========================================================
+
+``DIR/repertoire.json`` records the format version, the count, this table's field names and the
+run's robot, object, algorithm and seed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from e2r.errors import E2RError
+from e2r.storage import write_json
+
+FORMAT = "e2r.repertoire/1"
+_ROW_FIELDS = ("t_touch", "t_close", "b1", "b2", "b3", "b4", "b5", "contact_point", "lift", "table_contact")
+
+
+def save_repertoire(out_dir: str | Path, successes, meta: dict) -> None:
+    """Write ``successes`` (an :class:`e2r.core.archive.SuccessArchive`) into ``out_dir``."""
+    out = Path(out_dir)
+    o = successes.outcomes
+    n = len(successes)
+    arrays: dict[str, np.ndarray] = {
+        "genome": np.asarray(successes.genomes, np.float64).reshape(n, successes.genome_dim),
+        "rollout_index": np.asarray(successes.rollout_index, np.int64),
+        "generation": np.asarray(successes.generation, np.int64),
+    }
+    for name in _ROW_FIELDS:
+        arrays[name] = np.asarray(getattr(o, name))
+    paths, offsets = [], [0]
+    for i in range(n):
+        p = o.ee_path[i]
+        p = p[~np.isnan(p).any(axis=1)]
+        paths.append(p.astype(np.float32))
+        offsets.append(offsets[-1] + len(p))
+    arrays["ee_path"] = np.concatenate(paths) if paths else np.zeros((0, 3), np.float32)
+    arrays["ee_path_offsets"] = np.asarray(offsets, np.int64)
+    tmp = out / "repertoire.npz.tmp"
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    tmp.replace(out / "repertoire.npz")
+    write_json(out / "repertoire.json", {"format": FORMAT, "n": n, "fields": sorted(arrays), **meta})
+
+
+@dataclass
+class Repertoire:
+    """A loaded repertoire: ``arrays`` (see the module table) and ``meta`` (repertoire.json)."""
+
+    arrays: dict[str, np.ndarray]
+    meta: dict
+
+    def __len__(self) -> int:
+        return int(self.meta["n"])
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        try:
+            return self.__dict__["arrays"][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def path(self, i: int) -> np.ndarray:
+        """(len, 3) end-effector path of success ``i`` up to t_touch (m)."""
+        off = self.arrays["ee_path_offsets"]
+        return self.arrays["ee_path"][off[i] : off[i + 1]]
+
+
+def load_repertoire(run_dir: str | Path) -> Repertoire:
+    """Read ``run_dir/repertoire.npz`` and ``repertoire.json`` (no pickle)."""
+    d = Path(run_dir)
+    try:
+        meta = json.loads((d / "repertoire.json").read_text())
+        with np.load(d / "repertoire.npz", allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except FileNotFoundError as exc:
+        raise E2RError(f"no repertoire in {d} ({exc.filename} is missing)") from None
+    except (ValueError, OSError, json.JSONDecodeError) as exc:
+        raise E2RError(f"the repertoire in {d} is corrupt ({exc})") from None
+    if meta.get("format") != FORMAT:
+        raise E2RError(f"{d}/repertoire.json has format {meta.get('format')!r}, expected {FORMAT!r}")
+    return Repertoire(arrays, meta)

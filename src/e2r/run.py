@@ -1,0 +1,299 @@
+"""The run loop shared by the four algorithms: budget, logging, checkpoints, resume, outputs.
+
+Run directory layout (``DIR``):
+
+* ``config.json``     the resolved run configuration (``RunConfig``) and its hash;
+* ``checkpoint.npz``  the algorithm's ``state_dict()`` after the last checkpointed generation
+                      (written atomically; arrays + JSON, no pickle);
+* ``metrics.jsonl``   one JSON line per generation (rollouts, successes, eligibility counts, novelty
+                      statistics, wall time);
+* ``repertoire.npz`` + ``repertoire.json``  every successful rollout (see :mod:`e2r.repertoire`);
+* ``summary.json``    robot, object, algo, seed, budget, rollouts, successes, first_success_rollout,
+                      wall_s and package versions;
+* ``run.log``         the log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import inspect
+import json
+import logging
+import os
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from e2r.errors import E2RError
+from e2r.storage import CorruptFileError, load_tree, save_tree, write_json
+
+log = logging.getLogger(__name__)
+
+RUN_FILES = ("config.json", "checkpoint.npz", "metrics.jsonl", "repertoire.npz", "repertoire.json", "summary.json", "run.log")
+
+
+@dataclass
+class RunConfig:
+    """What a run does. ``params`` are the algorithm's hyper-parameters (constructor keywords)."""
+
+    robot: str = "kuka_claw"
+    object: str = "pb_mug"
+    algo: str = "e2r"
+    budget: int = 1000
+    seed: int = 0
+    checkpoint_every: int = 5
+    """Generations between two checkpoints (a checkpoint is also written at the end and on SIGINT/SIGTERM)."""
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def resolved(self) -> "RunConfig":
+        """A copy whose ``params`` hold every hyper-parameter of the algorithm (defaults filled in)."""
+        from e2r.algorithms import ALGORITHMS
+
+        if self.algo not in ALGORITHMS:
+            raise E2RError(f"unknown algorithm {self.algo!r}; choose one of {', '.join(sorted(ALGORITHMS))}")
+        known: dict[str, Any] = {}
+        for cls in reversed(ALGORITHMS[self.algo].__mro__):  # base classes first, subclasses override
+            if "__init__" in cls.__dict__:
+                for n, p in inspect.signature(cls.__dict__["__init__"]).parameters.items():
+                    if p.default is not p.empty and n not in ("seed", "n_arm"):
+                        known[n] = p.default
+        unknown = sorted(set(self.params) - set(known))
+        if unknown:
+            raise E2RError(f"unknown hyper-parameter(s) {unknown} for {self.algo}; valid: {', '.join(sorted(known))}")
+        if self.budget < 1:
+            raise E2RError(f"budget must be >= 1 rollout, got {self.budget}")
+        return dataclasses.replace(self, params={**known, **self.params})
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def digest(self) -> str:
+        """Hash of everything that changes results (the budget and checkpoint period excluded, so a
+        finished run can be extended)."""
+        d = self.to_dict()
+        d.pop("budget")
+        d.pop("checkpoint_every")
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def make_algorithm(cfg: RunConfig, genome_dim: int):
+    from e2r.algorithms import ALGORITHMS
+
+    cls = ALGORITHMS[cfg.algo]
+    try:
+        return cls(genome_dim, seed=cfg.seed, **cfg.params)
+    except (TypeError, ValueError) as exc:
+        raise E2RError(f"bad hyper-parameters for {cfg.algo}: {exc}") from None
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("e2r", "numpy", "scipy", "pybullet"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:  # pragma: no cover
+            out[pkg] = "unknown"
+    return out
+
+
+class _Signals:
+    """Turns SIGINT/SIGTERM into a flag checked between generations."""
+
+    def __init__(self) -> None:
+        self.caught: int | None = None
+        self._old: dict = {}
+
+    def __enter__(self) -> "_Signals":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread
+                pass
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        if self.caught is not None:  # second signal: stop now
+            raise KeyboardInterrupt
+        self.caught = signum
+        log.warning("signal %d: finishing this generation, checkpointing and stopping", signum)
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _generation_metrics(algo, outcomes, info: dict, first_success: int | None, wall: float) -> dict:
+    elig = outcomes.eligible
+    nov_stats = {}
+    for name, v in (info.get("novelty") or {}).items():
+        v = np.asarray(v, float)
+        v = v[np.isfinite(v)]
+        if len(v):
+            nov_stats[name] = {"mean": float(v.mean()), "max": float(v.max())}
+    return {
+        "generation": int(algo.generation),
+        "rollouts": int(algo.n_evaluated),
+        "batch": int(len(outcomes)),
+        "successes": int(len(algo.successes)),
+        "batch_successes": int(np.sum(outcomes.success)),
+        "first_success_rollout": first_success,
+        "eligible": {name: int(m.sum()) for name, m in elig.items()},
+        "valid": int(np.sum(outcomes.valid)),
+        "touched": int(np.sum(outcomes.touched)),
+        "novelty": nov_stats,
+        "wall_s": round(wall, 3),
+    }
+
+
+def prepare_dir(out: Path, resume: bool, force: bool) -> None:
+    """Refuse to clobber: a DIR holding a run (any run file but the log) needs ``resume`` or ``force``.
+    ``force`` deletes only e2r's own files."""
+    if out.exists() and not out.is_dir():
+        raise E2RError(f"{out} exists and is not a directory")
+    holds_run = out.is_dir() and any((out / name).exists() for name in RUN_FILES if name != "run.log")
+    if holds_run and not resume:
+        if not force:
+            raise E2RError(f"{out} already holds a run; use --resume {out} to continue it or --force to overwrite it")
+        for name in RUN_FILES:
+            if name != "run.log":
+                (out / name).unlink(missing_ok=True)
+        for p in out.glob("*.tmp"):
+            p.unlink()
+    if resume and not holds_run:
+        raise E2RError(f"nothing to resume in {out} (no run there)")
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def load_run_config(out: Path) -> RunConfig:
+    try:
+        doc = json.loads((out / "config.json").read_text())
+        return RunConfig(**doc["run"])
+    except FileNotFoundError:
+        raise E2RError(f"{out}/config.json is missing: {out} is not an e2r run directory") from None
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise E2RError(f"{out}/config.json is corrupt ({exc}); start a new run with --force") from None
+
+
+def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, force: bool = False,
+        progress: bool = True, evaluate=None, stop_after: int | None = None) -> dict:
+    """Run ``cfg`` into ``out_dir`` and return the summary.
+
+    ``evaluate`` (genomes -> Outcomes) defaults to the task's; ``stop_after`` stops (with a
+    checkpoint) after that many generations of this call, as a signal would.
+    """
+    from e2r.repertoire import save_repertoire
+    from e2r.task import make_task
+
+    out = Path(out_dir)
+    prepare_dir(out, resume, force)
+    cfg = cfg.resolved()
+    task = make_task(cfg.robot, cfg.object)
+    algo = make_algorithm(cfg, task.genome_dim)
+    first_success: int | None = None
+    wall_before = 0.0
+    ckpt = out / "checkpoint.npz"
+    if resume and ckpt.exists():
+        try:
+            state, meta = load_tree(ckpt)
+        except CorruptFileError as exc:
+            raise E2RError(f"{exc}; the checkpoint was left untouched: move it away and use --force to start over") from None
+        if meta.get("config_digest") != cfg.digest():
+            raise E2RError(f"{ckpt} belongs to another configuration (digest {meta.get('config_digest')} != "
+                           f"{cfg.digest()}); resume with the run's own config or start a new run in another DIR")
+        try:
+            algo.load_state_dict(state)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise E2RError(f"{ckpt} does not match this algorithm ({exc}); the checkpoint was left untouched") from None
+        first_success = meta.get("first_success_rollout")
+        wall_before = float(meta.get("wall_s", 0.0))
+        _truncate_metrics(out / "metrics.jsonl", algo.n_evaluated)
+        log.info("resumed %s at generation %d (%d rollouts)", out, algo.generation, algo.n_evaluated)
+    elif resume:
+        _truncate_metrics(out / "metrics.jsonl", -1)
+    write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe()})
+    evaluate = evaluate or task.evaluate
+
+    def checkpoint(wall: float) -> None:
+        save_tree(ckpt, algo.state_dict(), meta={"config_digest": cfg.digest(), "first_success_rollout": first_success,
+                                                 "wall_s": wall, "generation": algo.generation,
+                                                 "rollouts": algo.n_evaluated})
+
+    bar = _progress(cfg.budget, algo.n_evaluated, len(algo.successes)) if progress else None
+    t_start = time.perf_counter()
+    gens_here = 0
+    stopped = None
+    with _Signals() as sig, open(out / "metrics.jsonl", "a") as metrics:
+        while algo.n_evaluated + algo.next_batch_size <= cfg.budget:
+            genomes = algo.ask()
+            outcomes = evaluate(genomes)
+            info = algo.tell(genomes, outcomes)
+            if first_success is None and len(algo.successes):
+                first_success = int(algo.successes.rollout_index.min())
+            wall = wall_before + time.perf_counter() - t_start
+            metrics.write(json.dumps(_generation_metrics(algo, outcomes, info, first_success, wall)) + "\n")
+            metrics.flush()
+            gens_here += 1
+            if bar is not None:
+                bar.update(len(genomes))
+                bar.set_postfix(successes=len(algo.successes), gen=algo.generation)
+            if sig.caught is not None or (stop_after is not None and gens_here >= stop_after):
+                stopped = "signal" if sig.caught is not None else "stop_after"
+                break
+            if algo.generation % cfg.checkpoint_every == 0:
+                checkpoint(wall)
+    wall = wall_before + time.perf_counter() - t_start
+    if bar is not None:
+        bar.close()
+    checkpoint(wall)
+    save_repertoire(out, algo.successes, meta={"robot": cfg.robot, "object": cfg.object, "algo": cfg.algo,
+                                               "seed": cfg.seed, "genome_dim": task.genome_dim,
+                                               "episode_steps": task.episode_steps})
+    summary = {
+        "robot": cfg.robot,
+        "object": cfg.object,
+        "algo": cfg.algo,
+        "seed": cfg.seed,
+        "budget": cfg.budget,
+        "rollouts": int(algo.n_evaluated),
+        "generations": int(algo.generation),
+        "successes": int(len(algo.successes)),
+        "first_success_rollout": first_success,
+        "wall_s": round(wall, 3),
+        "finished": stopped is None,
+        "versions": _versions(),
+    }
+    write_json(out / "summary.json", summary)
+    if stopped == "signal":
+        raise KeyboardInterrupt(f"stopped by signal; resume with: e2r run --resume {out}")
+    return summary
+
+
+def _truncate_metrics(path: Path, rollouts: int) -> None:
+    """Drop metric lines written after the checkpoint taken at ``rollouts`` (they will be written again)."""
+    if not path.exists():
+        return
+    keep = []
+    for line in path.read_text().splitlines():
+        try:
+            if json.loads(line)["rollouts"] <= rollouts:
+                keep.append(line)
+        except (json.JSONDecodeError, KeyError, TypeError):
+            break  # a torn last line from a kill
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("".join(line + "\n" for line in keep))
+    os.replace(tmp, path)
+
+
+def _progress(total: int, done: int, successes: int):
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, initial=done, unit="rollout", dynamic_ncols=True, smoothing=0.1)
+    bar.set_postfix(successes=successes)
+    return bar

@@ -1,0 +1,168 @@
+"""The run loop: outputs, refusal to clobber, checkpoints and resume (a real SIGKILL included)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from e2r import E2RError
+from e2r.outcome import apply_eligibility, empty_outcomes
+from e2r.repertoire import load_repertoire
+from e2r.run import RunConfig, run
+from e2r.storage import load_tree
+
+SMALL = {"mu": 12, "lambda_": 6, "g_r": 2}
+
+
+def toy_evaluate(genomes: np.ndarray):
+    """Deterministic synthetic outcomes: touched when gene 0 > 0, success when also gene 1 > 0.3."""
+    n = len(genomes)
+    out = empty_outcomes(n, 8)
+    out.valid[:] = genomes[:, 2] > -0.95
+    out.touched[:] = genomes[:, 0] > 0.0
+    out.success[:] = out.touched & (genomes[:, 1] > 0.3)
+    out.t_touch[:] = np.where(out.touched, 3, -1)
+    for name, d in (("b1", 3), ("b2", 3), ("b4", 3)):
+        getattr(out, name)[:] = genomes[:, :d]
+    for name in ("b3", "b5"):
+        q = genomes[:, 3:7] + 1e-3
+        getattr(out, name)[:] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    out.contact_point[:] = genomes[:, 7:10] * 0.05
+    out.ee_path[:] = genomes[:, None, :3]
+    out.lift[:] = genomes[:, 1]
+    return apply_eligibility(out)
+
+
+def test_run_writes_documented_outputs(tmp_path):
+    cfg = RunConfig(algo="e2r", budget=120, seed=3, params=SMALL)
+    summary = run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    d = tmp_path / "r"
+    for name in ("config.json", "checkpoint.npz", "metrics.jsonl", "repertoire.npz", "repertoire.json", "summary.json"):
+        assert (d / name).exists(), name
+    assert summary["rollouts"] <= 120 and summary["rollouts"] == 12 + 6 * ((120 - 12) // 6)
+    assert summary["successes"] > 0 and summary["first_success_rollout"] is not None
+    assert set(summary) >= {"robot", "object", "algo", "seed", "budget", "rollouts", "successes",
+                            "first_success_rollout", "wall_s", "versions"}
+    rep = load_repertoire(d)
+    assert len(rep) == summary["successes"]
+    assert rep.genome.shape == (len(rep), 22)
+    assert (rep.genome[:, 0] > 0).all() and (rep.genome[:, 1] > 0.3).all()  # they are successes
+    assert rep.rollout_index.min() == summary["first_success_rollout"]
+    assert rep.path(0).shape == (8, 3)
+    lines = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+    assert lines[-1]["rollouts"] == summary["rollouts"] and lines[-1]["successes"] == summary["successes"]
+    assert set(lines[-1]["eligible"]) == {"b1", "b2", "b3", "b4", "b5"}
+    conf = json.loads((d / "config.json").read_text())
+    assert conf["run"]["params"]["mu"] == 12 and conf["run"]["params"]["k"] == 15  # resolved defaults
+
+
+@pytest.mark.parametrize("algo", ["random", "ns", "nsmbs", "e2r"])
+def test_every_algorithm_runs_the_same_loop(tmp_path, algo):
+    s = run(RunConfig(algo=algo, budget=60, params={"mu": 12, "lambda_": 6}), tmp_path / algo, progress=False,
+            evaluate=toy_evaluate)
+    assert s["rollouts"] == 60 and s["algo"] == algo
+
+
+def test_existing_dir_is_not_clobbered(tmp_path):
+    cfg = RunConfig(budget=24, params=SMALL)
+    run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    with pytest.raises(E2RError, match="already holds a run"):
+        run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    run(cfg, tmp_path / "r", force=True, progress=False, evaluate=toy_evaluate)
+
+
+def test_stop_and_resume_equals_uninterrupted(tmp_path):
+    cfg = RunConfig(algo="e2r", budget=150, seed=1, checkpoint_every=2, params=SMALL)
+    full = run(cfg, tmp_path / "full", progress=False, evaluate=toy_evaluate)
+    run(cfg, tmp_path / "cut", progress=False, evaluate=toy_evaluate, stop_after=7)
+    resumed = run(cfg, tmp_path / "cut", resume=True, progress=False, evaluate=toy_evaluate)
+    assert resumed["rollouts"] == full["rollouts"] and resumed["successes"] == full["successes"]
+    a, b = load_repertoire(tmp_path / "full"), load_repertoire(tmp_path / "cut")
+    for k in a.arrays:
+        np.testing.assert_array_equal(a.arrays[k], b.arrays[k])
+    ma = (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()
+    mb = (tmp_path / "cut" / "metrics.jsonl").read_text().splitlines()
+    strip = lambda lines: [{k: v for k, v in json.loads(x).items() if k != "wall_s"} for x in lines]  # noqa: E731
+    assert strip(ma) == strip(mb)
+
+
+def test_corrupt_or_foreign_checkpoint_is_refused_and_kept(tmp_path):
+    cfg = RunConfig(budget=48, params=SMALL)
+    run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    ck = tmp_path / "r" / "checkpoint.npz"
+    other = RunConfig(budget=96, seed=9, params=SMALL)
+    with pytest.raises(E2RError, match="another configuration"):
+        run(other, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
+    ck.write_bytes(ck.read_bytes()[:100])
+    before = ck.read_bytes()
+    with pytest.raises(E2RError, match="corrupt"):
+        run(cfg, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
+    assert ck.read_bytes() == before  # never overwritten
+
+
+def test_checkpoint_holds_no_pickle(tmp_path):
+    run(RunConfig(budget=48, params=SMALL), tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    with np.load(tmp_path / "r" / "checkpoint.npz", allow_pickle=False) as npz:
+        assert all(npz[k].dtype != object for k in npz.files)
+    state, meta = load_tree(tmp_path / "r" / "checkpoint.npz")
+    assert state["n_evaluated"] == 48 and meta["rollouts"] == 48
+
+
+def test_unknown_hyper_parameter_is_named():
+    with pytest.raises(E2RError, match="unknown hyper-parameter"):
+        RunConfig(params={"mue": 3}).resolved()
+    with pytest.raises(E2RError, match="unknown algorithm"):
+        RunConfig(algo="cmaes").resolved()
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "e2r.cli", *args]
+
+
+@pytest.mark.sim
+def test_sigkill_at_any_moment_then_resume_matches_uninterrupted(tmp_path):
+    """A real `e2r run` subprocess (real physics) is killed with SIGKILL mid-run, then resumed."""
+    common = ["run", "--budget", "42", "--seed", "5", "--mu", "12", "--lambda", "6", "--checkpoint-every", "1",
+              "--no-progress"]
+    subprocess.run(_cli(*common, "--out", str(tmp_path / "full")), check=True, capture_output=True)
+    proc = subprocess.Popen(_cli(*common, "--out", str(tmp_path / "cut")), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (tmp_path / "cut" / "checkpoint.npz").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(2.3)  # mid-generation, most likely mid-rollout
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    res = subprocess.run(_cli("run", "--resume", str(tmp_path / "cut"), "--no-progress"), capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    sa, _ = load_tree(tmp_path / "full" / "checkpoint.npz")
+    sb, _ = load_tree(tmp_path / "cut" / "checkpoint.npz")
+    assert sa["n_evaluated"] == sb["n_evaluated"] == 42
+    np.testing.assert_array_equal(sa["population"]["genomes"], sb["population"]["genomes"])
+    for k, v in sa["population"]["outcomes"].items():
+        np.testing.assert_array_equal(v, sb["population"]["outcomes"][k])
+    a, b = load_repertoire(tmp_path / "full"), load_repertoire(tmp_path / "cut")
+    for k in a.arrays:
+        np.testing.assert_array_equal(a.arrays[k], b.arrays[k])
+
+
+@pytest.mark.sim
+def test_cli_run_refuses_existing_dir_and_bad_toml(tmp_path):
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "summary.json").write_text("{}")
+    res = subprocess.run(_cli("run", "--out", str(tmp_path / "r"), "--budget", "6"), capture_output=True, text=True)
+    assert res.returncode == 2 and "already holds a run" in res.stderr and "Traceback" not in res.stderr
+    (tmp_path / "bad.toml").write_text("budget = = 3")
+    res = subprocess.run(_cli("run", "--config", str(tmp_path / "bad.toml")), capture_output=True, text=True)
+    assert res.returncode == 2 and "not valid TOML" in res.stderr
+    (tmp_path / "c.toml").write_text('algo = "random"\nbudget = 12\n[params]\nmu = 6\nlambda_ = 3\n')
+    res = subprocess.run(_cli("run", "--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "c"),
+                              "--no-progress"), capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    conf = json.loads((tmp_path / "c" / "config.json").read_text())["run"]
+    assert conf["algo"] == "random" and conf["params"]["mu"] == 6 and conf["budget"] == 12
