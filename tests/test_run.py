@@ -166,3 +166,8 @@ def test_cli_run_refuses_existing_dir_and_bad_toml(tmp_path):
     assert res.returncode == 0, res.stderr
     conf = json.loads((tmp_path / "c" / "config.json").read_text())["run"]
     assert conf["algo"] == "random" and conf["params"]["mu"] == 6 and conf["budget"] == 12
+
+
+def test_budget_smaller_than_initial_population_is_refused(tmp_path):
+    with pytest.raises(E2RError, match="smaller than the initial population"):
+        run(RunConfig(budget=5, params=SMALL), tmp_path / "r", progress=False, evaluate=toy_evaluate)

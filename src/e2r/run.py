@@ -196,6 +196,9 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     cfg = cfg.resolved()
     task = make_task(cfg.robot, cfg.object)
     algo = make_algorithm(cfg, task.genome_dim)
+    if cfg.budget < algo.next_batch_size:
+        raise E2RError(f"budget {cfg.budget} is smaller than the initial population ({algo.next_batch_size} rollouts); "
+                       "raise --budget or lower --mu")
     first_success: int | None = None
     wall_before = 0.0
     ckpt = out / "checkpoint.npz"
