@@ -367,7 +367,7 @@ def test_e2r_regeneration_picks_most_novel_successes():
 
 
 def test_e2r_mutate_er_block_sigmas():
-    algo = E2R(DIM, seed=0)
+    algo = E2R(DIM, seed=0, sigma_explore=0.2, sigma_refine=0.3)
     parents = np.zeros((4000, DIM))
     children, ops = algo.mutate(parents)
     assert np.all(ops == OP_GAUSSIAN)  # before any success
@@ -381,13 +381,14 @@ def test_e2r_mutate_er_block_sigmas():
     np.testing.assert_allclose(children[explore][:, wp1].std(axis=0), 0.2, rtol=0.1)
     np.testing.assert_allclose(children[explore][:, rest].std(axis=0), 0.01, rtol=0.1)
     np.testing.assert_allclose(children[refine][:, wp1].std(axis=0), 0.02, rtol=0.1)
-    np.testing.assert_allclose(children[refine][:, rest].std(axis=0), 0.2, rtol=0.1)
+    np.testing.assert_allclose(children[refine][:, rest].std(axis=0), 0.3, rtol=0.1)
 
 
 def test_e2r_genome_layout_and_custom_n_arm():
     assert E2R(22, seed=0).n_arm == 7
     algo = E2R(23, seed=0, n_arm=7)  # e.g. an extra primitive gene after the closure gene
-    assert algo.explore_sigma[:7].tolist() == [0.2] * 7 and algo.explore_sigma[7:].tolist() == [0.01] * 16
+    assert algo.explore_sigma[:7].tolist() == [0.14] * 7 and algo.explore_sigma[7:].tolist() == [0.01] * 16
+    assert algo.refine_sigma[:7].tolist() == [0.02] * 7 and algo.refine_sigma[7:].tolist() == [0.05] * 16
 
 
 def test_no_pybullet_import():

@@ -102,11 +102,11 @@ def test_gaussian_mutation_clips_and_uses_per_gene_sigma():
 def test_uniform_genomes_and_sigmas():
     u = uniform_genomes(1000, 7, rng(9))
     assert u.shape == (1000, 7) and u.min() >= -1 and u.max() <= 1 and u.std() > 0.5
-    explore, refine = explore_refine_sigmas(10, 3, 0.2, 0.02, 0.01)
+    explore, refine = explore_refine_sigmas(10, 3, 0.2, 0.2, 0.02, 0.01)
     assert explore.tolist() == [0.2] * 3 + [0.01] * 7
     assert refine.tolist() == [0.02] * 3 + [0.2] * 7
     with pytest.raises(ValueError):
-        explore_refine_sigmas(5, 2, 0.2, 0.02, 0.01)
+        explore_refine_sigmas(5, 2, 0.2, 0.2, 0.02, 0.01)
 
 
 # ---------------------------------------------------------------------------------- stores

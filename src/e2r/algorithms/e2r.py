@@ -39,9 +39,9 @@ class E2R(NoveltyAlgorithm):
     3. Parents: uniform sample of ``lambda_`` from the population (with replacement only if the
        population is smaller than ``lambda_``). ``mutateER``: before the first success, Gaussian
        mutation of every gene (``sigma``); afterwards each offspring gets, with probability
-       ``p_e``, the explore mutation (``sigma_large`` on way-point 1, ``sigma_tiny`` on
+       ``p_e``, the explore mutation (``sigma_explore`` on way-point 1, ``sigma_tiny`` on
        way-points 2, 3 and the closure gene), otherwise (``p_r = 1 - p_e``) the refine mutation
-       (``sigma_small`` on way-point 1, ``sigma_large`` elsewhere).
+       (``sigma_small`` on way-point 1, ``sigma_refine`` elsewhere).
     4. Successes go to ``a_s``; novelty (b1..b5, eligible rows only) of population + offspring
        against population + offspring + archive; ``n_a`` random offspring archived; multiBCSel over
        b1..b5 picks ``mu`` survivors.
@@ -50,8 +50,11 @@ class E2R(NoveltyAlgorithm):
     way-point 3, then the closure gene; ``n_arm`` defaults to ``(genome_dim - 1) // 3``. Genes past
     ``3 n_arm`` are mutated like way-points 2 and 3.
 
-    Sigma defaults (genes span [-1, 1]), provisional pending a sweep: ``sigma=0.1`` (before the
-    first success), ``sigma_large=0.2``, ``sigma_small=0.02``, ``sigma_tiny=0.01``.
+    Sigma defaults (genes span [-1, 1]; the paper gives none): ``sigma_explore=0.14`` and
+    ``sigma_refine=0.05`` come from ``benchmarks/variance_sweep.py`` (they maximise success rate x
+    behaviour change of mutated kuka_claw grasps; see docs/variance-sweep.md), ``sigma_small=0.02``
+    and ``sigma_tiny=0.01`` are the "small" and "near-zero" ones; ``sigma`` (before the first
+    success) is the baselines' Gaussian sigma.
 
     Extra public state: ``n_restarts``, ``n_regenerations``, ``last_regeneration`` (rows of
     ``successes`` that formed the last regenerated population), ``explore_sigma`` and
@@ -75,7 +78,8 @@ class E2R(NoveltyAlgorithm):
         g_i: int = 500,
         g_r: int = 10,
         sigma: float = 0.1,
-        sigma_large: float = 0.2,
+        sigma_explore: float = 0.14,
+        sigma_refine: float = 0.05,
         sigma_small: float = 0.02,
         sigma_tiny: float = 0.01,
         n_arm: int | None = None,
@@ -89,10 +93,11 @@ class E2R(NoveltyAlgorithm):
         if int(g_i) < 1 or int(g_r) < 1:
             raise ValueError(f"g_i and g_r must be >= 1, got {g_i}, {g_r}")
         self.p_e, self.p_r, self.g_i, self.g_r = float(p_e), float(p_r), int(g_i), int(g_r)
-        self.sigma_large, self.sigma_small, self.sigma_tiny = float(sigma_large), float(sigma_small), float(sigma_tiny)
+        self.sigma_explore, self.sigma_refine = float(sigma_explore), float(sigma_refine)
+        self.sigma_small, self.sigma_tiny = float(sigma_small), float(sigma_tiny)
         self.n_arm = (self.genome_dim - 1) // 3 if n_arm is None else int(n_arm)
         self.explore_sigma, self.refine_sigma = explore_refine_sigmas(
-            self.genome_dim, self.n_arm, self.sigma_large, self.sigma_small, self.sigma_tiny
+            self.genome_dim, self.n_arm, self.sigma_explore, self.sigma_refine, self.sigma_small, self.sigma_tiny
         )
         self._restarted_at = 0  # generation of the last impatience restart (0: none)
         self.n_restarts = 0
@@ -103,7 +108,7 @@ class E2R(NoveltyAlgorithm):
     def config(self) -> dict[str, Any]:
         return {
             **super().config,
-            **{k: getattr(self, k) for k in ("p_e", "p_r", "g_i", "g_r", "sigma_large", "sigma_small", "sigma_tiny")},
+            **{k: getattr(self, k) for k in ("p_e", "p_r", "g_i", "g_r", "sigma_explore", "sigma_refine", "sigma_small", "sigma_tiny")},
             "n_arm": self.n_arm,
         }
 

@@ -31,17 +31,18 @@ def gaussian_mutation(
 
 
 def explore_refine_sigmas(
-    genome_dim: int, n_arm: int, sigma_large: float, sigma_small: float, sigma_tiny: float
+    genome_dim: int, n_arm: int, sigma_explore: float, sigma_refine: float, sigma_small: float, sigma_tiny: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-gene sigmas (d,) of E2R's explore and refine mutations.
 
     Layout: genes [0:n_arm] way-point 1 (approach), [n_arm:3 n_arm] way-points 2 and 3, then the
-    closure gene (and any extra gene). Explore: ``sigma_large`` on way-point 1, ``sigma_tiny`` on the
-    rest. Refine: ``sigma_small`` on way-point 1, ``sigma_large`` on the rest.
+    closure gene (and any extra gene). Explore: ``sigma_explore`` (large) on way-point 1,
+    ``sigma_tiny`` on the rest. Refine: ``sigma_small`` on way-point 1, ``sigma_refine`` (large) on
+    the rest.
     """
     if not (1 <= n_arm and 3 * n_arm <= genome_dim):
         raise ValueError(f"need 1 <= n_arm and 3 * n_arm <= genome_dim, got n_arm={n_arm}, genome_dim={genome_dim}")
     wp1 = np.arange(genome_dim) < n_arm
-    explore = np.where(wp1, sigma_large, sigma_tiny)
-    refine = np.where(wp1, sigma_small, sigma_large)
+    explore = np.where(wp1, sigma_explore, sigma_tiny)
+    refine = np.where(wp1, sigma_small, sigma_refine)
     return explore, refine
