@@ -12,7 +12,7 @@ import pytest
 
 from e2r import E2RError
 from e2r.outcome import apply_eligibility, empty_outcomes
-from e2r.repertoire import load_repertoire
+from e2r import load_repertoire
 from e2r.run import RunConfig, run
 from e2r.storage import load_tree
 
@@ -149,6 +149,27 @@ def test_sigkill_at_any_moment_then_resume_matches_uninterrupted(tmp_path):
     a, b = load_repertoire(tmp_path / "full"), load_repertoire(tmp_path / "cut")
     for k in a.arrays:
         np.testing.assert_array_equal(a.arrays[k], b.arrays[k])
+
+
+@pytest.mark.sim
+def test_sigterm_checkpoints_and_stops_then_resume_finishes(tmp_path):
+    args = ["run", "--budget", "30", "--seed", "2", "--mu", "6", "--lambda", "3", "--checkpoint-every", "1000",
+            "--no-progress", "--out", str(tmp_path / "r")]
+    proc = subprocess.Popen(_cli(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (tmp_path / "r" / "metrics.jsonl").exists() or not (tmp_path / "r" / "metrics.jsonl").read_text():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "resume with" in err and "Traceback" not in err
+    state, _ = load_tree(tmp_path / "r" / "checkpoint.npz")  # written on the signal, not by the period
+    assert 6 <= state["n_evaluated"] < 30
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["finished"] is False
+    res = subprocess.run(_cli("run", "--resume", str(tmp_path / "r"), "--no-progress"), capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["rollouts"] == 30
 
 
 @pytest.mark.sim

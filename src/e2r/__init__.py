@@ -8,6 +8,7 @@ from __future__ import annotations
 from e2r.errors import E2RError
 from e2r.outcome import DESCRIPTORS, ELIGIBILITY, Outcomes
 from e2r.registry import OBJECTS, ROBOTS, get_object, get_robot
+from e2r.repertoire import Repertoire, load_repertoire
 from e2r.specs import ObjectSpec, RobotSpec, SceneSpec, SimConfig, SuccessCriteria
 from e2r.task import GraspTask, make_task
 
@@ -22,12 +23,14 @@ __all__ = [
     "ObjectSpec",
     "Outcomes",
     "ROBOTS",
+    "Repertoire",
     "RobotSpec",
     "SceneSpec",
     "SimConfig",
     "SuccessCriteria",
     "get_object",
     "get_robot",
+    "load_repertoire",
     "make_task",
     "__version__",
 ]
