@@ -116,3 +116,22 @@ def test_kuka_claw_genome_layout():
 def test_controller_does_not_import_pybullet():
     code = "import e2r, e2r.controller, e2r.outcome, sys; assert 'pybullet' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_primitive_gene_is_appended_after_the_closure_gene():
+    ctl = WaypointController(LO, HI, Q0, episode_steps=100, closing_steps=10, n_primitives=7)
+    assert ctl.genome_dim == 3 * 3 + 2
+    g = np.zeros(ctl.genome_dim)
+    g[9] = -1.0  # the closure gene stays at 3 * n_arm
+    for p, label in ((-1.0, 0), (-0.7, 1), (0.0, 3), (0.99, 6), (1.0, 6), (5.0, 6)):
+        g[10] = p
+        assert ctl.primitive(g) == label
+        assert ctl.plan(np.clip(g, -1, 1)).t_close == 0
+    for label in range(7):
+        assert ctl.primitive(ctl.encode(ctl.waypoints(g), 20, primitive=label)) == label
+    with pytest.raises(ValueError, match="primitive must be in 0..6"):
+        ctl.encode(ctl.waypoints(g), 20)
+    with pytest.raises(GenomeError, match=r"\(n, 11\).*\+ 1 primitive gene"):
+        ctl.check(np.zeros((1, 10)))
+    plain = WaypointController(LO, HI, Q0, episode_steps=100, closing_steps=10)
+    assert plain.genome_dim == 10 and plain.primitive(np.zeros(10)) == -1 and plain.plan(np.zeros(10)).primitive == -1

@@ -1,81 +1,161 @@
-"""Built-in robots and objects, registered by name.
+"""Robots and objects, registered by name.
 
-``kuka_claw`` + ``pb_mug`` need nothing but the ``pybullet`` wheel (its ``pybullet_data``).
-The scene follows the Kuka claw environment of NSMBS (gym-baxter-grabbing ``kuka_grasping.py``):
-floor at z = -1 m, a 1.4 x 1.4 m table whose top is at z = -0.2 m, the robot base beside the table
-and the object 0.6 m in front of the base.
+The built-in ones are packs shipped inside the package (``e2r/packs/robots/<name>/robot.toml``,
+``e2r/packs/objects/<name>/object.toml``), read when ``e2r`` is imported (TOML only, no simulator):
+
+* ``kuka_claw`` + ``pb_mug`` need nothing but the ``pybullet`` wheel (its ``pybullet_data``). The
+  scene follows the Kuka claw environment of NSMBS (gym-baxter-grabbing ``kuka_grasping.py``):
+  floor at z = -1 m, a 1.4 x 1.4 m table whose top is at z = -0.2 m, the robot base beside the table
+  and the object 0.6 m in front of the base.
+* ``baxter_2f``, ``kuka_allegro`` and the YCB objects (``apple``, ``chips_can``, ``gelatin_box``,
+  ``mug``, ``power_drill``) follow qd_grasp's scenes; their model files are in an asset folder
+  (``assets=DIR``, ``--assets DIR`` or ``$E2R_ASSETS``).
+
+User packs in an asset folder (``DIR/robots/<name>/robot.toml``, ``DIR/objects/<name>/object.toml``)
+are registered by name when that folder is given (see :mod:`e2r.assets` and ``docs/assets.md``).
 """
 
 from __future__ import annotations
 
-from e2r.errors import UnknownNameError
-from e2r.specs import ObjectSpec, RobotSpec, SceneSpec
+import dataclasses
+import logging
+import os
+from pathlib import Path
 
-_KUKA_LIMITS = (2.96706, 2.0944, 2.96706, 2.0944, 2.96706, 2.0944, 3.05433)
+from e2r import assets as _packs
+from e2r.errors import AssetError, UnknownNameError
+from e2r.specs import ASSETS, ASSETS_ENV, ObjectSpec, RobotSpec, asset_folders, resolve_model
 
-KUKA_CLAW = RobotSpec(
-    name="kuka_claw",
-    description="Kuka iiwa 7-DoF arm + 2-finger claw gripper (pybullet_data kuka_iiwa/kuka_with_gripper2.sdf)",
-    model="kuka_iiwa/kuka_with_gripper2.sdf",
-    base_position=(-0.1, -0.5, -0.5),
-    arm_joints=(0, 1, 2, 3, 4, 5, 6),
-    arm_lower=tuple(-x for x in _KUKA_LIMITS),
-    arm_upper=_KUKA_LIMITS,
-    initial_arm=(0.0,) * 7,  # arm straight up, gripper 1.3 m above the table, far from the object
-    arm_force=(300.0,) * 7,  # the model's effort limit
-    arm_max_velocity=(1.0,) * 7,
-    held_joints=((7, 0.0),),  # gripper_to_arm is a continuous wrist yaw, redundant with J6: held at 0
-    ee_link=6,  # lbr_iiwa_link_7 (flange)
-    gripper_joints=(8, 10, 11, 13),  # base_left, left tip, base_right, right tip
-    gripper_open=(-0.5, -0.3, 0.5, 0.3),
-    gripper_closed=(-0.05, 0.1, 0.05, -0.1),
-    gripper_force=(10.0, 10.0, 10.0, 10.0),  # stronger squeezes pop the mug out of the claw
-    gripper_max_velocity=2.0,
-    closing_s=1.0,
-    touch_links=(8, 9, 10, 11, 12, 13),
-    # the flange overlaps the gripper base and the gripper links overlap each other by design;
-    # link_5/link_7 overlap for |J5| > 1.93 rad only because PyBullet collides their convex hulls
-    self_collision_ignore=((4, 6), (5, 7)) + tuple((a, b) for a in range(7, 14) for b in range(a + 1, 14)),
-    link_friction=tuple((link, 1.0) for link in (8, 9, 10, 11, 12, 13)),
-    episode_steps=500,
-    sim_steps_per_control=4,
-    scene=SceneSpec(),
-)
+log = logging.getLogger(__name__)
 
-PB_MUG = ObjectSpec(
-    name="pb_mug",
-    description="pybullet_data objects/mug.urdf, mass set to 0.2 kg (its URDF says 1 kg with a unit inertia)",
-    model="objects/mug.urdf",
-    mass=0.2,  # inertia: the AABB-derived one PyBullet computes, scaled to this mass
-    lateral_friction=1.0,
-    yaw=0.0,  # handle towards +y, away from the robot
-)
+BUILTIN = "built-in"
 
-ROBOTS: dict[str, RobotSpec] = {KUKA_CLAW.name: KUKA_CLAW}
-OBJECTS: dict[str, ObjectSpec] = {PB_MUG.name: PB_MUG}
+_builtin_robots, _builtin_objects = _packs.load_folder(_packs.BUILTIN_DIR)
+
+ROBOTS: dict[str, RobotSpec] = dict(sorted(_builtin_robots.items()))
+"""Registered robots by name (the built-in ones, then any registered pack)."""
+OBJECTS: dict[str, ObjectSpec] = dict(sorted(_builtin_objects.items()))
+"""Registered objects by name."""
+SOURCES: dict[tuple[str, str], str] = {("robot", n): BUILTIN for n in ROBOTS} | {("object", n): BUILTIN for n in OBJECTS}
+"""("robot" | "object", name) -> "built-in" or the pack's folder."""
+
+KUKA_CLAW = ROBOTS["kuka_claw"]
+PB_MUG = OBJECTS["pb_mug"]
 DEFAULT_ROBOT = KUKA_CLAW.name
 DEFAULT_OBJECT = PB_MUG.name
 
 
-def get_robot(name: str) -> RobotSpec:
-    """The robot registered as ``name``; raises UnknownNameError listing the valid names."""
+def _available(kind: str, names, folders: list[Path]) -> str:
+    extra: list[str] = []
+    for folder in folders:
+        r, o = _packs.pack_names(folder)
+        extra += r if kind == "robot" else o
+    return ", ".join(sorted(set(names) | set(extra)))
+
+
+def _lookup(kind: str, name: str, assets: str | os.PathLike | list | None, _visiting: frozenset = frozenset()):
+    """A built-in (or Python-registered) spec, else the pack read afresh from the first asset folder
+    that has it (so an edited spec file is picked up), else a pack registered earlier."""
+    table = ROBOTS if kind == "robot" else OBJECTS
+    if name in table and SOURCES.get((kind, name)) in (BUILTIN, "python"):
+        return table[name]
+    folders = asset_folders(assets)
+    for folder in folders:
+        path = folder / f"{kind}s" / name / (_packs.ROBOT_FILE if kind == "robot" else _packs.OBJECT_FILE)
+        if not path.is_file():
+            continue
+        if kind == "robot":  # a pack may extend another pack of the asset folders: register that one first
+            parent = _packs.read_toml(path).get("extends")
+            if isinstance(parent, str) and SOURCES.get(("robot", parent)) not in (BUILTIN, "python") \
+                    and parent not in _visiting | {name}:
+                try:
+                    _lookup("robot", parent, folders, _visiting | {name})
+                except UnknownNameError:
+                    pass  # robot_from_toml names the file and its 'extends' field
+            spec = _packs.robot_from_toml(path, parents=ROBOTS)
+        else:
+            spec = _packs.object_from_toml(path)
+        _register(kind, table, spec, str(path.parent))
+        return spec
+    if name in table:
+        return table[name]
+    hint = "" if folders else f" (packs in an asset folder: pass --assets DIR or set {ASSETS_ENV})"
+    raise UnknownNameError(f"unknown {kind} {name!r}; available {kind}s: {_available(kind, table, folders)}{hint}")
+
+
+def get_robot(name: str, assets: str | os.PathLike | list | None = None) -> RobotSpec:
+    """The robot registered as ``name``, else the pack ``<folder>/robots/<name>/`` of the first asset
+    folder that has one (``assets``: a folder or several, default ``$E2R_ASSETS``), which is then
+    registered. Raises UnknownNameError listing the valid names, AssetError for a malformed pack."""
+    return _lookup("robot", name, assets)
+
+
+def get_object(name: str, assets: str | os.PathLike | list | None = None) -> ObjectSpec:
+    """The object registered as ``name``, else the pack ``<folder>/objects/<name>/`` (see :func:`get_robot`)."""
+    return _lookup("object", name, assets)
+
+
+def _register(kind: str, table: dict, spec, source: str | None) -> None:
+    """Register ``spec`` in ``table``; ``source`` is its pack folder (a pack cannot take a built-in name)."""
+    key = (kind, spec.name)
+    if source is not None and SOURCES.get(key) == BUILTIN:
+        raise AssetError(f"{kind} pack {spec.name!r} ({source}) has the name of a built-in {kind}; rename its folder")
+    table[spec.name] = spec
+    SOURCES[key] = source or "python"
+
+
+def register_robot(spec: RobotSpec, source: str | None = None) -> None:
+    """Register ``spec`` under its name; ``source`` is the pack's folder (a pack cannot take a built-in name)."""
+    _register("robot", ROBOTS, spec, source)
+
+
+def register_object(spec: ObjectSpec, source: str | None = None) -> None:
+    """Register ``spec`` under its name; ``source`` is the pack's folder (a pack cannot take a built-in name)."""
+    _register("object", OBJECTS, spec, source)
+
+
+def register_folder(assets: str | os.PathLike | list) -> tuple[list[str], list[str]]:
+    """Load and register every pack of the asset folder(s) ``assets``; returns (robot names, object names)."""
+    robot_names: list[str] = []
+    object_names: list[str] = []
+    for folder in reversed(asset_folders(assets)):  # the first folder wins a name clash
+        robots, objects = _packs.load_folder(folder, parents=ROBOTS)
+        for name, spec in robots.items():
+            register_robot(spec, source=str(folder / "robots" / name))
+        for name, spec in objects.items():
+            register_object(spec, source=str(folder / "objects" / name))
+        robot_names += robots
+        object_names += objects
+    return sorted(set(robot_names)), sorted(set(object_names))
+
+
+def bind_assets(spec, folders: list[Path]):
+    """``spec`` with ``root = "assets"`` replaced by the first of ``folders`` that holds its model
+    (other specs unchanged). Raises AssetError naming the spec, or the missing file."""
+    if spec.root != ASSETS:
+        return spec
+    if not folders:
+        kind = "robot" if isinstance(spec, RobotSpec) else "object"
+        raise AssetError(f"{kind} {spec.name!r} needs the asset folder (its model is <assets>/{spec.model}): "
+                         f"pass --assets DIR (Python: assets=DIR) or set {ASSETS_ENV}")
+    resolve_model(ASSETS, spec.model, folders)  # AssetError naming the missing file
+    root = next(f for f in folders if (f / spec.model).is_file())
+    return dataclasses.replace(spec, root=str(root))
+
+
+def model_status(spec: RobotSpec | ObjectSpec, assets: str | os.PathLike | list | None = None) -> str:
+    """"ok" when every model file of ``spec`` exists, else what is missing (one line)."""
     try:
-        return ROBOTS[name]
-    except KeyError:
-        raise UnknownNameError(f"unknown robot {name!r}; available robots: {', '.join(sorted(ROBOTS))}") from None
-
-
-def get_object(name: str) -> ObjectSpec:
-    """The object registered as ``name``; raises UnknownNameError listing the valid names."""
-    try:
-        return OBJECTS[name]
-    except KeyError:
-        raise UnknownNameError(f"unknown object {name!r}; available objects: {', '.join(sorted(OBJECTS))}") from None
-
-
-def register_robot(spec: RobotSpec) -> None:
-    ROBOTS[spec.name] = spec
-
-
-def register_object(spec: ObjectSpec) -> None:
-    OBJECTS[spec.name] = spec
+        folders = asset_folders(assets)
+    except AssetError as exc:
+        return str(exc)
+    if spec.root == ASSETS and not folders:
+        return f"needs the asset folder (--assets DIR or {ASSETS_ENV})"
+    missing = []
+    for model in _packs.spec_models(spec):
+        try:
+            resolve_model(spec.root, model, folders)
+        except AssetError:
+            base = folders[0] if spec.root == ASSETS else spec.root
+            missing.append(f"pybullet_data/{model}" if base == "pybullet_data" else str(Path(base) / model))
+    return "ok" if not missing else "missing " + ", ".join(missing)

@@ -16,6 +16,7 @@ import numpy as np
 from e2r._pybullet import pb
 from e2r.controller import controller_for
 from e2r.errors import AssetError
+from e2r.assets import check_model
 from e2r.outcome import Outcomes, apply_eligibility, canonical_quaternion, empty_outcomes
 from e2r.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
 
@@ -23,6 +24,10 @@ log = logging.getLogger(__name__)
 
 SELF_COLLISION_DEPTH = 1e-3
 """m: robot link pairs penetrating deeper than this count as a self-collision."""
+SETTLE_MAX_SLIDE = 0.02
+"""m: an object whose centre moves farther than this horizontally while settling is refused."""
+SETTLE_MAX_TURN_DEG = 20.0
+"""Degrees: an object that turns more than this while settling (it tipped over) is refused."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +50,7 @@ class World:
     """
 
     def __init__(self, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig | None = None) -> None:
-        self.robot_spec = robot
+        self.robot_spec = robot = robot.for_object(obj.name)
         self.object_spec = obj
         self.sim = sim or SimConfig()
         self.controller = controller_for(robot, self.sim)
@@ -120,6 +125,7 @@ class World:
     def _load_robot(self) -> int:
         c, r = self.cid, self.robot_spec
         path = resolve_model(r.root, r.model)
+        check_model(path)
         try:
             if path.suffix.lower() == ".sdf":
                 bodies = pb.loadSDF(str(path), physicsClientId=c)
@@ -134,11 +140,16 @@ class World:
                     flags |= getattr(pb, name)
                 body = pb.loadURDF(str(path), useFixedBase=True, flags=flags, physicsClientId=c)
         except pb.error as exc:
-            raise AssetError(f"cannot load robot model {path}: {exc} (is it a valid URDF/SDF?)") from None
-        pb.resetBasePositionAndOrientation(body, r.base_position, r.base_orientation, physicsClientId=c)
+            raise AssetError(f"cannot load robot model {path} (field 'model' of robot {r.name!r}): {exc}; "
+                             "is it a valid URDF/SDF?") from None
+        base_pos, base_orn = tuple(r.base_position), tuple(r.base_orientation)
+        if r.base_frame == "link":  # the spec gives the link frame; PyBullet places the inertial frame
+            local = pb.getDynamicsInfo(body, -1, physicsClientId=c)[3:5]
+            base_pos, base_orn = pb.multiplyTransforms(base_pos, base_orn, local[0], local[1])
+        pb.resetBasePositionAndOrientation(body, base_pos, base_orn, physicsClientId=c)
         if pb.getDynamicsInfo(body, -1, physicsClientId=c)[0] > 0:  # SDF with a free base: pin it
-            pb.createConstraint(body, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], r.base_position,
-                                childFrameOrientation=r.base_orientation, physicsClientId=c)
+            pb.createConstraint(body, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], base_pos,
+                                childFrameOrientation=base_orn, physicsClientId=c)
         n = pb.getNumJoints(body, physicsClientId=c)
         used = list(r.arm_joints) + list(r.gripper_joints) + [j for j, _ in r.held_joints]
         for j in used + [r.ee_link] + list(r.touch_links):
@@ -150,13 +161,17 @@ class World:
     def _load_object(self) -> int:
         c, o, sc = self.cid, self.object_spec, self.robot_spec.scene
         path = resolve_model(o.root, o.model)
+        check_model(path)
+        if path.suffix.lower() != ".urdf":
+            raise AssetError(f"object {o.name!r}: field 'model' must name a .urdf file, got {path}")
         flags = pb.URDF_USE_INERTIA_FROM_FILE if o.use_inertia_from_file else 0
         pos = [sc.object_xy[0], sc.object_xy[1], sc.top_z + o.spawn_height]
         orn = pb.getQuaternionFromEuler([0, 0, o.yaw])
         try:
             body = pb.loadURDF(str(path), pos, orn, flags=flags, globalScaling=o.global_scaling, physicsClientId=c)
         except pb.error as exc:
-            raise AssetError(f"cannot load object model {path}: {exc} (is it a valid URDF?)") from None
+            raise AssetError(f"cannot load object model {path} (field 'model' of object {o.name!r}): {exc}; "
+                             "is it a valid URDF?") from None
         info = pb.getDynamicsInfo(body, -1, physicsClientId=c)
         kw: dict = dict(
             lateralFriction=o.lateral_friction,
@@ -172,7 +187,7 @@ class World:
         pb.changeDynamics(body, -1, physicsClientId=c, **kw)
         # model-frame <- inertial-frame transform, to express contact points in the model frame
         self._obj_inertial = (tuple(info[3]), tuple(info[4]))
-        self._spawn_com = np.array(pb.getBasePositionAndOrientation(body, physicsClientId=c)[0])
+        self._spawn_com, self._spawn_orn = (np.array(v) for v in pb.getBasePositionAndOrientation(body, physicsClientId=c))
         return body
 
     def _setup_robot(self) -> None:
@@ -188,7 +203,7 @@ class World:
         # self-collision: the robot is loaded without intra-body collision, so it is monitored with
         # closest-point queries on link pairs (parent-child and ignored pairs excluded)
         parent = {j: pb.getJointInfo(body, j, physicsClientId=c)[16] for j in range(self.n_links)}
-        ignore = {tuple(sorted(p)) for p in r.self_collision_ignore}
+        ignore = r.ignored_pairs()
         pairs = []
         for a in range(-1, self.n_links):
             for b in range(a + 1, self.n_links):
@@ -204,6 +219,11 @@ class World:
         self._arm_vmax = list(r.arm_max_velocity)
         self._g_open = np.array(r.gripper_open)
         self._g_closed = np.array(r.gripper_closed)
+        # closed targets per closing primitive: the primitive's open joints keep their open target
+        self._g_closed_by_primitive = np.array(
+            [[o if j in set(prim) else cl for j, o, cl in zip(r.gripper_joints, r.gripper_open, r.gripper_closed)]
+             for prim in r.grasp_primitives]).reshape(len(r.grasp_primitives), len(r.gripper_joints))
+        self._g_target_closed = self._g_closed
         self._control_dt = self.sim.time_step * r.sim_steps_per_control
         self._hold_steps = int(round(r.success.hold_s / self.sim.time_step))
         self._send_initial_targets()
@@ -225,7 +245,7 @@ class World:
 
     def _send_gripper(self, frac: float) -> None:
         r = self.robot_spec
-        target = self._g_open + frac * (self._g_closed - self._g_open)
+        target = self._g_open + frac * (self._g_target_closed - self._g_open)
         for j, qj, f in zip(r.gripper_joints, target.tolist(), r.gripper_force):
             pb.setJointMotorControl2(self.robot, j, pb.POSITION_CONTROL, targetPosition=qj, force=f,
                                      maxVelocity=r.gripper_max_velocity, physicsClientId=self.cid)
@@ -238,15 +258,26 @@ class World:
         pos, orn = pb.getBasePositionAndOrientation(self.obj, physicsClientId=c)
         lin, _ = pb.getBaseVelocity(self.obj, physicsClientId=c)
         speed = float(np.linalg.norm(lin))
-        name = self.object_spec.name
+        name, rname = self.object_spec.name, self.robot_spec.name
         if not pb.getContactPoints(self.obj, self.table, physicsClientId=c):
-            raise AssetError(f"object {name!r} does not rest on the table after settling (now at {np.round(pos, 3).tolist()}); "
-                             "check its spawn pose and the scene's 'object_xy'")
+            raise AssetError(f"object {name!r} does not rest on the table of robot {rname!r} after settling (now at "
+                             f"{np.round(pos, 3).tolist()}); check the robot's scene 'object_xy' (or its 'per_object' "
+                             "entry) and the object's 'spawn_height'")
         if speed > self.sim.rest_speed:
             raise AssetError(f"object {name!r} does not come to rest on the table (speed {speed:.3g} m/s after "
-                             f"{self.sim.settle_s} s); check its mass, inertia and collision mesh")
+                             f"{self.sim.settle_s} s; it rolls or rocks); give it a stable resting pose (re-origin "
+                             "its model on a flat face, or re-import the mesh with 'e2r assets import-object', which "
+                             "finds one) and check its mass, inertia and collision mesh")
+        slide = float(np.linalg.norm(np.array(pos[:2]) - self._spawn_com[:2]))
+        turn = np.degrees(2.0 * np.arccos(min(1.0, abs(float(np.dot(orn, self._spawn_orn))))))
+        if slide > SETTLE_MAX_SLIDE or turn > SETTLE_MAX_TURN_DEG:
+            raise AssetError(f"object {name!r} does not stay where it is spawned while settling: it moved "
+                             f"{100 * slide:.1f} cm and turned {turn:.0f} deg (it tips over, rolls or slides); give "
+                             "its model a stable resting pose: frame on a flat face below the centre of mass, z up "
+                             "('e2r assets import-object' finds one)")
         if pb.getContactPoints(self.robot, self.obj, physicsClientId=c) or pb.getContactPoints(self.robot, self.table, physicsClientId=c):
-            raise AssetError(f"robot {self.robot_spec.name!r} touches the object or the table in its initial configuration")
+            raise AssetError(f"robot {rname!r} touches the object {name!r} or the table in its initial configuration; "
+                             "check its 'initial_arm', 'base_position' and the scene")
         self.info = SceneInfo(
             rest_position=tuple(float(x) for x in pos),
             rest_orientation=tuple(float(x) for x in orn),
@@ -331,6 +362,7 @@ class World:
         self._touch_set = touch = set(self.robot_spec.touch_links)
         arm, grip = plan.arm, plan.grip
         path = out.ee_path[i]
+        self._g_target_closed = self._g_closed if plan.primitive < 0 else self._g_closed_by_primitive[plan.primitive]
         self.reset()
         t_touch = -1
         table_contact = False

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,13 @@ Quat = tuple[float, float, float, float]
 
 PYBULLET_DATA = "pybullet_data"
 """Value of ``root`` meaning "relative to ``pybullet_data.getDataPath()``"."""
+
+ASSETS = "assets"
+"""Value of ``root`` meaning "relative to the asset folder" (``assets=DIR``, ``--assets DIR`` or the
+``E2R_ASSETS`` environment variable); :func:`e2r.task.make_task` replaces it by the folder's path."""
+
+ASSETS_ENV = "E2R_ASSETS"
+"""Environment variable naming the default asset folder."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,19 @@ class SuccessCriteria:
 
 
 @dataclass(frozen=True)
+class ObjectOverride:
+    """What a robot changes for one object (e.g. Baxter's finger slot, i.e. its model file).
+
+    ``None`` keeps the robot's own value.
+    """
+
+    model: str | None = None
+    """Model file (relative to the robot's ``root``) used with this object."""
+    object_xy: tuple[float, float] | None = None
+    """Where this object is spawned on the table (world x, y, metres), instead of ``scene.object_xy``."""
+
+
+@dataclass(frozen=True)
 class RobotSpec:
     """A fixed-base arm with a gripper.
 
@@ -86,8 +107,12 @@ class RobotSpec:
     root: str = PYBULLET_DATA
     """Folder that ``model`` is relative to, or ``"pybullet_data"``."""
     base_position: Vec3 = (0.0, 0.0, 0.0)
-    """World position of the base inertial frame (what ``resetBasePositionAndOrientation`` sets)."""
+    """World position of the base frame named by ``base_frame``."""
     base_orientation: Quat = (0.0, 0.0, 0.0, 1.0)
+    base_frame: str = "inertial"
+    """``"inertial"``: ``base_position``/``base_orientation`` are the pose of the base inertial frame
+    (what ``resetBasePositionAndOrientation`` sets); ``"link"``: the pose of the base link frame
+    (what ``loadURDF(basePosition=...)`` sets)."""
     arm_joints: tuple[int, ...] = ()
     arm_lower: tuple[float, ...] = ()
     arm_upper: tuple[float, ...] = ()
@@ -104,9 +129,17 @@ class RobotSpec:
     gripper_force: tuple[float, ...] = ()
     gripper_max_velocity: float = 2.0
     closing_s: float = 1.0
+    grasp_primitives: tuple[tuple[int, ...], ...] = ()
+    """Optional closing primitives: for each primitive, the gripper joints that stay open when it
+    closes (e.g. the Allegro's ring finger). Used only when ``use_grasp_primitive`` is true."""
+    use_grasp_primitive: bool = False
+    """Append a primitive gene to the genome (``3 * n_arm + 2`` genes): it picks which of
+    ``grasp_primitives`` closes, ``floor((p + 1) / 2 * len(grasp_primitives))``."""
     touch_links: tuple[int, ...] = ()
     self_collision_ignore: tuple[tuple[int, int], ...] = ()
     """Link pairs never reported as self-collisions (parent-child pairs are always ignored)."""
+    self_collision_ignore_groups: tuple[tuple[int, ...], ...] = ()
+    """Groups of links (e.g. a hand's) whose pairs among themselves are never reported as self-collisions."""
     link_friction: tuple[tuple[int, float], ...] = ()
     """(link id, lateral friction) overrides, e.g. for finger pads."""
     load_flags: tuple[str, ...] = ()
@@ -115,11 +148,15 @@ class RobotSpec:
     sim_steps_per_control: int = 4
     scene: SceneSpec = field(default_factory=SceneSpec)
     success: SuccessCriteria = field(default_factory=SuccessCriteria)
+    per_object: tuple[tuple[str, ObjectOverride], ...] = ()
+    """(object name, :class:`ObjectOverride`) pairs: per-object model file or object position."""
     description: str = ""
 
     def __post_init__(self) -> None:
         n = len(self.arm_joints)
         where = f"robot spec {self.name!r}"
+        if self.base_frame not in ("inertial", "link"):
+            raise AssetError(f"{where}: field 'base_frame' must be 'inertial' or 'link', got {self.base_frame!r}")
         if n == 0:
             raise AssetError(f"{where}: field 'arm_joints' is empty; list the genome's joint ids")
         for fname in ("arm_lower", "arm_upper", "initial_arm", "arm_force", "arm_max_velocity"):
@@ -142,6 +179,16 @@ class RobotSpec:
                 )
         if not self.touch_links:
             raise AssetError(f"{where}: field 'touch_links' is empty; list the gripper's link ids")
+        for k, prim in enumerate(self.grasp_primitives):
+            extra = sorted(set(prim) - set(self.gripper_joints))
+            if extra:
+                raise AssetError(f"{where}: field 'grasp_primitives' entry {k} names joints {extra} that are not "
+                                 f"gripper joints {list(self.gripper_joints)}")
+        if self.use_grasp_primitive and not self.grasp_primitives:
+            raise AssetError(f"{where}: field 'use_grasp_primitive' is true but 'grasp_primitives' is empty")
+        for obj, override in self.per_object:
+            if not isinstance(override, ObjectOverride):
+                raise AssetError(f"{where}: field 'per_object' entry {obj!r} is not an ObjectOverride")
         if self.episode_steps < 8 or self.sim_steps_per_control < 1:
             raise AssetError(f"{where}: episode_steps must be >= 8 and sim_steps_per_control >= 1")
 
@@ -151,8 +198,32 @@ class RobotSpec:
 
     @property
     def genome_dim(self) -> int:
-        """3 way-points of ``n_arm`` genes, plus the closure gene."""
-        return 3 * self.n_arm + 1
+        """3 way-points of ``n_arm`` genes, plus the closure gene (plus the primitive gene, if used)."""
+        return 3 * self.n_arm + 1 + int(self.use_grasp_primitive)
+
+    @property
+    def n_primitives(self) -> int:
+        """Number of closing primitives the genome chooses from (0: no primitive gene)."""
+        return len(self.grasp_primitives) if self.use_grasp_primitive else 0
+
+    def ignored_pairs(self) -> set[tuple[int, int]]:
+        """Every (a, b), a < b, link pair excluded from self-collision checks by the spec."""
+        pairs = {tuple(sorted(p)) for p in self.self_collision_ignore}
+        for group in self.self_collision_ignore_groups:
+            pairs |= {(a, b) for a in group for b in group if a < b}
+        return pairs
+
+    def for_object(self, object_name: str) -> "RobotSpec":
+        """This robot as set up for ``object_name``: its ``per_object`` override applied (idempotent)."""
+        override = dict(self.per_object).get(object_name)
+        if override is None:
+            return self
+        changes: dict = {}
+        if override.model is not None:
+            changes["model"] = override.model
+        if override.object_xy is not None:
+            changes["scene"] = dataclasses.replace(self.scene, object_xy=tuple(override.object_xy))
+        return dataclasses.replace(self, **changes) if changes else self
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -193,12 +264,51 @@ class ObjectSpec:
         return dataclasses.asdict(self)
 
 
-def resolve_model(root: str, model: str) -> Path:
-    """Absolute path of a model file; ``root`` may be ``"pybullet_data"``. Raises AssetError if missing."""
+def asset_folders(assets: str | os.PathLike | list | tuple | None = None) -> list[Path]:
+    """The asset folders to search, in order: ``assets`` if given (a folder, a list of folders, or a
+    string of folders separated by ``os.pathsep``, ``:`` on Linux), else ``$E2R_ASSETS`` (same
+    syntax), else none. Raises AssetError for an entry that is not a folder."""
+    if assets is None:
+        assets = os.environ.get(ASSETS_ENV) or None
+        origin = f"${ASSETS_ENV} entry"
+    else:
+        origin = "the asset folder"
+    if assets is None:
+        return []
+    if isinstance(assets, (str, os.PathLike)):
+        entries = [e for e in str(os.fspath(assets)).split(os.pathsep) if e] if isinstance(assets, str) else [assets]
+    else:
+        entries = list(assets)
+    out: list[Path] = []
+    for entry in entries:
+        path = Path(entry).expanduser()
+        if not path.is_dir():
+            raise AssetError(f"{origin} {str(path)!r} is not a folder (it should hold robots/<name>/ and objects/<name>/)")
+        if path.resolve() not in out:
+            out.append(path.resolve())
+    return out
+
+
+def resolve_model(root: str, model: str, assets: str | os.PathLike | list | tuple | None = None) -> Path:
+    """Absolute path of a model file.
+
+    ``root`` is a folder, ``"pybullet_data"``, or ``"assets"`` (the first of the asset folders
+    ``assets`` (else ``$E2R_ASSETS``) that holds ``model``). Raises AssetError if the file is missing.
+    """
     if root == PYBULLET_DATA:
         import pybullet_data  # data-only package, no simulator import
 
         base = Path(pybullet_data.getDataPath())
+    elif root == ASSETS:
+        folders = asset_folders(assets)
+        if not folders:
+            raise AssetError(f"model {model!r} is in the asset folder, and none is set: pass --assets DIR "
+                             f"(Python: assets=DIR) or set {ASSETS_ENV}")
+        hits = [f for f in folders if (f / model).is_file()]
+        if not hits:
+            raise AssetError(f"model file not found: {model} in the asset folder(s) {', '.join(map(str, folders))} "
+                             f"(looked for {folders[0] / model}; check the spec's 'root' and 'model' fields)")
+        base = hits[0]
     else:
         base = Path(root)
     path = Path(model) if Path(model).is_absolute() else base / model

@@ -8,10 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from e2r.controller import controller_for
-from e2r.errors import E2RError
 from e2r.outcome import Outcomes
-from e2r.registry import get_object, get_robot
-from e2r.specs import ObjectSpec, RobotSpec, SimConfig
+from e2r.registry import bind_assets, get_object, get_robot
+from e2r.specs import ObjectSpec, RobotSpec, SimConfig, asset_folders, resolve_model
 
 
 @dataclass
@@ -85,16 +84,24 @@ class GraspTask:
 def make_task(
     robot: str | RobotSpec = "kuka_claw",
     object: str | ObjectSpec = "pb_mug",
-    assets: str | os.PathLike | None = None,
+    assets: str | os.PathLike | list | None = None,
     sim: SimConfig | None = None,
 ) -> GraspTask:
     """The task for ``robot`` grasping ``object`` (names from ``e2r robots`` / ``e2r objects``, or specs).
 
-    ``assets`` is a folder of robot and object packs; no pack format exists yet, so only the
-    built-in robots and objects are available and passing a folder is an error.
+    ``assets`` is an asset folder, or several searched in order (a list, or a string separated by
+    ``os.pathsep``; default: ``$E2R_ASSETS``): they hold the model files of the
+    built-in robots and objects that are not in ``pybullet_data`` (``baxter_2f``, ``kuka_allegro``,
+    the YCB objects) and any user packs (``DIR/robots/<name>/robot.toml``,
+    ``DIR/objects/<name>/object.toml``), found by name. The robot is set up for the object (its
+    ``per_object`` entry, e.g. Baxter's finger slot) and every model path is checked here, so a
+    missing file is reported before any simulation. Raises UnknownNameError or AssetError.
     """
-    if assets is not None:
-        raise E2RError(f"asset folders are not supported yet (got {assets!r}); use the built-in robots and objects")
-    r = robot if isinstance(robot, RobotSpec) else get_robot(robot)
-    o = object if isinstance(object, ObjectSpec) else get_object(object)
+    folders = asset_folders(assets)
+    r = robot if isinstance(robot, RobotSpec) else get_robot(robot, folders)
+    o = object if isinstance(object, ObjectSpec) else get_object(object, folders)
+    r = bind_assets(r.for_object(o.name), folders)
+    o = bind_assets(o, folders)
+    for spec in (r, o):
+        resolve_model(spec.root, spec.model)  # AssetError naming the missing file
     return GraspTask(r, o, sim or SimConfig())

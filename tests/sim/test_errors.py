@@ -12,12 +12,12 @@ from e2r.sim import World
 
 
 def test_unknown_robot_lists_valid_names():
-    with pytest.raises(UnknownNameError, match="unknown robot 'ur5'; available robots: kuka_claw"):
+    with pytest.raises(UnknownNameError, match="unknown robot 'ur5'; available robots: baxter_2f, kuka_allegro, kuka_claw"):
         make_task("ur5", "pb_mug")
 
 
 def test_unknown_object_lists_valid_names():
-    with pytest.raises(UnknownNameError, match="unknown object 'banana'; available objects: pb_mug"):
+    with pytest.raises(UnknownNameError, match="unknown object 'banana'; available objects: apple, .*pb_mug"):
         make_task("kuka_claw", "banana")
 
 
@@ -59,3 +59,26 @@ def test_object_that_does_not_rest_is_refused():
 
 def test_user_errors_are_e2r_errors():
     assert issubclass(UnknownNameError, E2RError) and issubclass(AssetError, E2RError)
+
+
+ROD = """<?xml version="1.0"?>
+<robot name="rod"><link name="base_link">
+  <inertial><origin xyz="0.03 0 0.15"/><mass value="0.1"/><inertia ixx="7.5e-4" ixy="0" ixz="0" iyy="7.5e-4" iyz="0" izz="5e-6"/></inertial>
+  <collision><origin xyz="0 0 0.15"/><geometry><cylinder radius="0.01" length="0.3"/></geometry></collision>
+</link></robot>
+"""
+
+
+def test_object_that_tips_over_is_refused_with_the_fix(tmp_path):
+    (tmp_path / "rod.urdf").write_text(ROD)  # a 30 cm rod standing on its end, centre of mass beside its base
+    rod = dataclasses.replace(PB_MUG, name="rod", model="rod.urdf", root=str(tmp_path), mass=None)
+    with pytest.raises(AssetError, match="object 'rod' does not stay where it is spawned while settling: .*turned 90 deg"
+                                         ".*stable resting pose.*import-object"):
+        World(KUKA_CLAW, rod)
+
+
+def test_pack_with_a_missing_mesh_is_refused_before_loading(tmp_path):
+    (tmp_path / "thing.urdf").write_text(ROD.replace('<cylinder radius="0.01" length="0.3"/>', '<mesh filename="thing.obj"/>'))
+    spec = dataclasses.replace(PB_MUG, name="thing", model="thing.urdf", root=str(tmp_path))
+    with pytest.raises(AssetError, match=f"thing.urdf: mesh file not found: {tmp_path}/thing.obj"):
+        World(KUKA_CLAW, spec)

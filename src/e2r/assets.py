@@ -1,0 +1,296 @@
+"""Robot and object packs: a folder holding model file(s) and a small TOML spec.
+
+Layout of an asset folder (``--assets DIR``, ``assets=DIR`` or ``$E2R_ASSETS``)::
+
+    DIR/robots/<name>/robot.toml     + the URDF/SDF and its meshes
+    DIR/objects/<name>/object.toml   + the URDF and its meshes
+
+A spec file holds the fields of :class:`e2r.specs.RobotSpec` / :class:`e2r.specs.ObjectSpec`
+(nested tables ``[scene]``, ``[success]`` and ``[per_object.<object>]`` for robots). Two keys are
+pack-only:
+
+* ``root``: where ``model`` is found: ``"pack"`` (default: the folder of the spec file),
+  ``"assets"`` (the asset folder's root) or ``"pybullet_data"``;
+* ``extends`` (robots only): the name of another robot whose fields this pack starts from.
+
+The built-in robots and objects are packs too (``e2r/packs/robots/*/robot.toml`` and
+``e2r/packs/objects/*/object.toml`` inside the package); their models are in ``pybullet_data`` or
+in the asset folder. Nothing here imports pybullet. See ``docs/assets.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+from e2r.errors import AssetError
+from e2r.specs import ASSETS, PYBULLET_DATA, ObjectSpec, RobotSpec
+
+ROBOT_FILE = "robot.toml"
+OBJECT_FILE = "object.toml"
+BUILTIN_DIR = Path(__file__).parent / "packs"
+"""The package's own packs (an asset folder holding spec files only)."""
+
+PACK_ROOT = "pack"
+"""``root`` value meaning "the folder of the spec file" (the default for packs)."""
+
+# ----------------------------------------------------------------------------------------------
+# TOML -> dataclass
+def _convert(value: Any, hint: Any, file: str, field: str) -> Any:
+    """``value`` read from TOML for ``field``, checked and converted to the type ``hint`` (tuples
+    from arrays, dataclasses from tables). AssetError names ``file`` and ``field``."""
+    where = f"{file}: field {field!r}"
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        (opt,) = [a for a in args if a is not type(None)]
+        return _convert(value, opt, file, field)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise AssetError(f"{where} must be a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise AssetError(f"{where} must be an integer, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise AssetError(f"{where} must be true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise AssetError(f"{where} must be a string, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise AssetError(f"{where} must be a table, got {value!r}")
+        return _build(hint, value, file, prefix=f"{field}.")
+    if origin is tuple:
+        args = typing.get_args(hint)
+        variadic = len(args) == 2 and args[1] is Ellipsis
+        if isinstance(value, dict) and variadic and typing.get_origin(args[0]) is tuple \
+                and typing.get_args(args[0])[0] is str:
+            # a table {key = value} for a tuple of (name, value) pairs, e.g. [per_object.mug]
+            inner = typing.get_args(args[0])[1]
+            return tuple((k, _convert(v, inner, file, f"{field}.{k}")) for k, v in value.items())
+        if not isinstance(value, (list, tuple)):
+            raise AssetError(f"{where} must be an array, got {value!r}")
+        if variadic:
+            return tuple(_convert(v, args[0], file, f"{field}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise AssetError(f"{where} must have {len(args)} values, got {len(value)}")
+        return tuple(_convert(v, a, file, f"{field}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    raise AssetError(f"{where}: unsupported field type {hint!r}")  # pragma: no cover - a spec bug
+
+
+def _build(cls: type, table: dict, file: str, prefix: str = "") -> Any:
+    """An instance of the dataclass ``cls`` from a TOML table; unknown keys are errors."""
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(table) - set(names))
+    if unknown:
+        where = f"table [{prefix[:-1]}]" if prefix else "the spec"
+        raise AssetError(f"{file}: unknown field(s) {', '.join(repr(prefix + u) for u in unknown)} in {where}; "
+                         f"valid fields: {', '.join(names)}")
+    missing = [f.name for f in dataclasses.fields(cls)
+               if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING and f.name not in table]
+    if missing:
+        raise AssetError(f"{file}: required field(s) {', '.join(repr(prefix + m) for m in missing)} missing")
+    kwargs = {k: _convert(v, hints[k], file, prefix + k) for k, v in table.items()}
+    try:
+        return cls(**kwargs)
+    except AssetError as exc:  # a value the spec's own checks refuse (they name the field)
+        raise AssetError(f"{file}: {exc}") from None
+
+
+def read_toml(path: Path) -> dict:
+    """The TOML document in ``path``; AssetError names the file (and the line) when it is not valid."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise AssetError(f"spec file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise AssetError(f"spec file {path} is not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise AssetError(f"cannot read spec file {path}: {exc}") from None
+
+
+def _pop_root(doc: dict, path: Path) -> str:
+    """The spec's ``root`` (removed from ``doc``): an absolute folder, "assets" or "pybullet_data"."""
+    root = doc.pop("root", PACK_ROOT)
+    if root == PACK_ROOT:
+        return str(path.parent.resolve())
+    if root in (ASSETS, PYBULLET_DATA):
+        return root
+    raise AssetError(f"{path}: field 'root' must be \"pack\", \"assets\" or \"pybullet_data\", got {root!r}")
+
+
+def _check_name(doc: dict, path: Path) -> None:
+    name = doc.setdefault("name", path.parent.name)
+    if name != path.parent.name:
+        raise AssetError(f"{path}: field 'name' is {name!r} but the pack's folder is {path.parent.name!r}; "
+                         "the folder name is the pack's name: make them equal")
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """``base`` updated with ``over``, tables merged key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def robot_from_toml(path: Path, parents: dict[str, RobotSpec] | None = None) -> RobotSpec:
+    """The :class:`RobotSpec` in ``path`` (a ``robot.toml``). ``parents`` (name -> spec) resolves
+    ``extends``: the pack then starts from that robot's fields (tables merged key by key) and keeps
+    its model unless it sets ``model`` or ``root``."""
+    path = Path(path)
+    doc = read_toml(path)
+    _check_name(doc, path)
+    parent_name = doc.pop("extends", None)
+    if parent_name is None:
+        root = _pop_root(doc, path)
+        return _build(RobotSpec, {**doc, "root": root}, str(path))
+    if not isinstance(parent_name, str) or parent_name not in (parents or {}):
+        known = ", ".join(sorted(parents or {}))
+        raise AssetError(f"{path}: field 'extends' names robot {parent_name!r}, which is not known (known: {known})")
+    base = dataclasses.asdict(parents[parent_name])
+    base["per_object"] = dict(base["per_object"])
+    root = _pop_root(doc, path) if ("root" in doc or "model" in doc) else base["root"]
+    return _build(RobotSpec, {**_merge(base, doc), "root": root}, str(path))
+
+
+def object_from_toml(path: Path) -> ObjectSpec:
+    """The :class:`ObjectSpec` in ``path`` (an ``object.toml``)."""
+    path = Path(path)
+    doc = read_toml(path)
+    _check_name(doc, path)
+    if "extends" in doc:
+        raise AssetError(f"{path}: field 'extends' is only supported for robots")
+    root = _pop_root(doc, path)
+    return _build(ObjectSpec, {**doc, "root": root}, str(path))
+
+
+# ----------------------------------------------------------------------------------------------
+# folders
+def robot_pack(folder: Path, name: str, parents: dict[str, RobotSpec] | None = None) -> RobotSpec | None:
+    """The robot pack ``folder/robots/<name>/robot.toml``, or None if there is none."""
+    path = Path(folder) / "robots" / name / ROBOT_FILE
+    return robot_from_toml(path, parents) if path.is_file() else None
+
+
+def object_pack(folder: Path, name: str) -> ObjectSpec | None:
+    """The object pack ``folder/objects/<name>/object.toml``, or None if there is none."""
+    path = Path(folder) / "objects" / name / OBJECT_FILE
+    return object_from_toml(path) if path.is_file() else None
+
+
+def pack_names(folder: Path) -> tuple[list[str], list[str]]:
+    """Names of the robot packs and object packs in ``folder`` (folders holding a spec file)."""
+    folder = Path(folder)
+    robots = sorted(p.parent.name for p in folder.glob(f"robots/*/{ROBOT_FILE}"))
+    objects = sorted(p.parent.name for p in folder.glob(f"objects/*/{OBJECT_FILE}"))
+    return robots, objects
+
+
+def load_folder(folder: Path, parents: dict[str, RobotSpec] | None = None) -> tuple[dict[str, RobotSpec], dict[str, ObjectSpec]]:
+    """Every pack in ``folder``: (robots, objects) by name. ``extends`` may name a built-in robot or
+    another robot of the folder."""
+    robots_n, objects_n = pack_names(folder)
+    known = dict(parents or {})
+    robots: dict[str, RobotSpec] = {}
+    pending = list(robots_n)
+    while pending:  # packs that extend other packs of the folder are loaded after them
+        progressed = False
+        for name in list(pending):
+            ext = read_toml(Path(folder) / "robots" / name / ROBOT_FILE).get("extends")
+            if ext in pending and ext != name:
+                continue
+            robots[name] = known[name] = robot_from_toml(Path(folder) / "robots" / name / ROBOT_FILE, known)
+            pending.remove(name)
+            progressed = True
+        if not progressed:
+            raise AssetError(f"robot packs {pending} in {folder} extend each other in a cycle")
+    objects = {name: object_from_toml(Path(folder) / "objects" / name / OBJECT_FILE) for name in objects_n}
+    return robots, objects
+
+
+# ----------------------------------------------------------------------------------------------
+# model files
+def _check_mesh(mesh: Path, urdf: Path) -> None:
+    if not mesh.is_file():
+        raise AssetError(f"{urdf}: mesh file not found: {mesh} (referenced by a <mesh filename=...>)")
+    suffix = mesh.suffix.lower()
+    try:
+        if suffix == ".obj":
+            with open(mesh, "rb") as fh:
+                if not any(line.startswith(b"v ") for line in fh):
+                    raise AssetError(f"{urdf}: mesh {mesh} is malformed: an OBJ file without vertices ('v x y z' lines)")
+        elif suffix == ".stl":
+            size = mesh.stat().st_size
+            with open(mesh, "rb") as fh:
+                head = fh.read(84)
+            binary_ok = len(head) == 84 and size == 84 + 50 * int.from_bytes(head[80:84], "little") and size > 84
+            if not binary_ok and not head.lstrip().lower().startswith(b"solid"):
+                raise AssetError(f"{urdf}: mesh {mesh} is malformed: neither a binary nor an ASCII STL file")
+    except OSError as exc:
+        raise AssetError(f"{urdf}: cannot read mesh {mesh}: {exc}") from None
+
+
+def check_model(path: Path) -> None:
+    """Light checks of a model file before PyBullet loads it: a URDF must be well-formed XML whose
+    meshes exist and are non-empty OBJ/STL files; an SDF must be well-formed XML. Raises AssetError
+    naming the file (and the mesh)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".urdf", ".sdf"):
+        raise AssetError(f"model {path} must be a .urdf or .sdf file (check the spec's 'model' field)")
+    try:
+        tree = ET.parse(path)
+    except ET.ParseError as exc:
+        raise AssetError(f"model {path} is not valid XML: {exc} (check the spec's 'model' field)") from None
+    except OSError as exc:
+        raise AssetError(f"cannot read model {path}: {exc}") from None
+    if suffix == ".sdf":
+        return
+    if tree.getroot().tag != "robot":
+        raise AssetError(f"model {path} is not a URDF: its root element is <{tree.getroot().tag}>, not <robot>")
+    for mesh in tree.iter("mesh"):
+        name = mesh.get("filename")
+        if not name:
+            raise AssetError(f"{path}: a <mesh> has no 'filename' attribute")
+        if name.startswith("package://"):
+            raise AssetError(f"{path}: mesh {name!r} uses package://, which PyBullet cannot resolve; "
+                             "write the path relative to the URDF")
+        _check_mesh((path.parent / name) if not Path(name).is_absolute() else Path(name), path)
+
+
+def spec_models(spec: RobotSpec | ObjectSpec) -> list[str]:
+    """Every model file a spec can load (a robot's per-object models too), relative to its root."""
+    models = [spec.model]
+    if isinstance(spec, RobotSpec):
+        models += [o.model for _, o in spec.per_object if o.model is not None and o.model not in models]
+    return models
+
+
+__all__ = [
+    "BUILTIN_DIR",
+    "OBJECT_FILE",
+    "ROBOT_FILE",
+    "check_model",
+    "load_folder",
+    "object_from_toml",
+    "object_pack",
+    "pack_names",
+    "robot_from_toml",
+    "robot_pack",
+    "spec_models",
+]
