@@ -1,6 +1,7 @@
 """The command line, run as a user would (real subprocesses)."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -8,8 +9,17 @@ import numpy as np
 import pytest
 
 
-def e2r(*args, check=True):
-    return subprocess.run([sys.executable, "-m", "e2r.cli", *args], capture_output=True, text=True, check=check)
+_KEEP = object()
+
+
+def e2r(*args, check=True, env_assets=_KEEP):
+    """Run the CLI; ``env_assets`` sets $E2R_ASSETS (None: unset it)."""
+    env = dict(os.environ)
+    if env_assets is None:
+        env.pop("E2R_ASSETS", None)
+    elif env_assets is not _KEEP:
+        env["E2R_ASSETS"] = env_assets
+    return subprocess.run([sys.executable, "-m", "e2r.cli", *args], capture_output=True, text=True, check=check, env=env)
 
 
 def test_robots_and_objects_list_the_defaults():
@@ -38,7 +48,7 @@ def test_rollout_of_stored_genomes(claw_genomes, tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["rollout", "--robot", "ur5", "--random", "1"], "unknown robot 'ur5'; available robots: kuka_claw"),
+        (["rollout", "--robot", "ur5", "--random", "1"], "unknown robot 'ur5'; available robots: baxter_2f, kuka_allegro, kuka_claw"),
         (["rollout", "--object", "banana", "--random", "1"], "unknown object 'banana'"),
         (["rollout", "--genomes", "/nonexistent.npy"], "genome file not found"),
     ],
@@ -57,3 +67,53 @@ def test_wrong_genome_shape_from_file(tmp_path):
     (tmp_path / "junk.npy").write_bytes(b"not numpy")
     res = e2r("rollout", "--genomes", str(tmp_path / "junk.npy"), check=False)
     assert res.returncode == 2 and "cannot read" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_robots_list_shows_sources_and_model_files(shared_assets, tmp_path):
+    rows = {line.split("\t")[0]: line for line in e2r("robots", "--assets", str(shared_assets)).stdout.splitlines()}
+    assert set(rows) >= {"kuka_claw", "baxter_2f", "kuka_allegro"}
+    assert all("\tbuilt-in\tmodels: ok\t" in rows[n] for n in ("kuka_claw", "baxter_2f", "kuka_allegro"))
+    bare = {line.split("\t")[0]: line for line in e2r("robots", env_assets=None).stdout.splitlines()}
+    assert "models: needs the asset folder" in bare["baxter_2f"] and "models: ok" in bare["kuka_claw"]
+    pack = tmp_path / "objects" / "big_mug"
+    pack.mkdir(parents=True)
+    (pack / "object.toml").write_text('model = "big_mug.urdf"\n')
+    row = next(line for line in e2r("objects", "--assets", str(tmp_path)).stdout.splitlines() if line.startswith("big_mug"))
+    assert f"\t{pack}\tmodels: missing {pack}/big_mug.urdf" in row
+
+
+def test_broken_pack_is_one_line_naming_file_and_field(tmp_path):
+    pack = tmp_path / "robots" / "bot"
+    pack.mkdir(parents=True)
+    (pack / "robot.toml").write_text('extends = "kuka_claw"\nee_link = "tip"\n')
+    for args in (["robots", "--assets", str(tmp_path)], ["rollout", "--robot", "bot", "--assets", str(tmp_path), "--random", "1"]):
+        res = e2r(*args, check=False)
+        assert res.returncode == 2 and "Traceback" not in res.stderr and res.stderr.count("\n") == 1
+        assert f"{pack / 'robot.toml'}: field 'ee_link' must be an integer" in res.stderr
+
+
+def test_asset_models_without_a_folder_is_one_line(monkeypatch):
+    res = e2r("rollout", "--robot", "baxter_2f", "--random", "1", check=False, env_assets=None)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+    assert "robot 'baxter_2f' needs the asset folder" in res.stderr and "E2R_ASSETS" in res.stderr
+
+
+@pytest.mark.sim
+def test_rollout_of_a_stored_baxter_grasp_through_e2r_assets(shared_assets, tmp_path):
+    from pathlib import Path
+
+    with np.load(Path(__file__).parent / "fixtures" / "baxter_2f_grasps.npz") as d:
+        np.save(tmp_path / "g.npy", d["gelatin_box_success"][:1])
+        t_touch = int(d["gelatin_box_t_touch"][0])
+    res = e2r("rollout", "--robot", "baxter_2f", "--object", "gelatin_box", "--genomes", str(tmp_path / "g.npy"),
+              env_assets=str(shared_assets))
+    row = json.loads(res.stdout)
+    assert row["success"] is True and row["t_touch"] == t_touch and res.stderr == ""
+
+
+@pytest.mark.sim
+def test_run_takes_the_asset_folder(shared_assets, tmp_path):
+    res = e2r("run", "--robot", "baxter_2f", "--object", "gelatin_box", "--assets", str(shared_assets), "--budget", "8",
+              "--mu", "4", "--lambda", "4", "--out", str(tmp_path / "r"), "--no-progress", env_assets=None)
+    assert json.loads(res.stdout)["rollouts"] == 8
+    assert json.loads((tmp_path / "r" / "config.json").read_text())["task"]["robot"]["root"] == str(shared_assets)

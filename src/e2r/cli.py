@@ -1,4 +1,4 @@
-"""Command line: ``e2r robots | objects | rollout | run``.
+"""Command line: ``e2r robots | objects | rollout | run | assets import-object``.
 
 User errors print one line (``e2r: error: ...``) and exit with status 2, without a traceback.
 """
@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -19,15 +20,38 @@ from e2r.registry import DEFAULT_OBJECT, DEFAULT_ROBOT, OBJECTS, ROBOTS
 log = logging.getLogger("e2r")
 
 
-def _cmd_robots(args: argparse.Namespace) -> int:
-    for name, spec in sorted(ROBOTS.items()):
-        print(f"{name}\t{spec.genome_dim} genes\t{spec.description}")
+def _listing(kind: str, args: argparse.Namespace) -> int:
+    """One tab-separated line per robot/object: name, (genes,) source, model files, description."""
+    from e2r.registry import SOURCES, model_status, register_folder
+    from e2r.specs import asset_folders
+
+    folders = asset_folders(args.assets)
+    register_folder(folders)
+    table = ROBOTS if kind == "robot" else OBJECTS
+    for name, spec in sorted(table.items()):
+        status = model_status(spec, folders)
+        models = "models: ok" if status == "ok" else f"models: {status}"
+        genes = [f"{spec.genome_dim} genes"] if kind == "robot" else []
+        print("\t".join([name, *genes, SOURCES.get((kind, name), "python"), models, spec.description]))
     return 0
 
 
+def _cmd_robots(args: argparse.Namespace) -> int:
+    return _listing("robot", args)
+
+
 def _cmd_objects(args: argparse.Namespace) -> int:
-    for name, spec in sorted(OBJECTS.items()):
-        print(f"{name}\t{spec.description}")
+    return _listing("object", args)
+
+
+def _cmd_import_object(args: argparse.Namespace) -> int:
+    from e2r.mesh_import import import_object
+
+    rep = import_object(args.mesh, args.name, args.mass, scale=args.scale, out=args.out, resolution=args.resolution,
+                        force=args.force)
+    sx, sy, sz = (100 * v for v in rep.size)
+    print(f"wrote {rep.folder} ({rep.pieces} convex pieces, {sx:.1f} x {sy:.1f} x {sz:.1f} cm, centre of mass "
+          f"{100 * rep.com_height:.1f} cm above its resting face); use it with --assets {args.out} --object {args.name}")
     return 0
 
 
@@ -126,6 +150,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from e2r.run import load_run_config, run
 
+    if args.assets is not None:  # run() builds its task with make_task(robot, object): it reads $E2R_ASSETS
+        from e2r.specs import ASSETS_ENV, asset_folders
+
+        os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
     if args.resume:
         out = Path(args.resume)
         cfg = load_run_config(out)
@@ -166,12 +194,28 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet (E2R).")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("robots", help="list the robots").set_defaults(func=_cmd_robots)
-    sub.add_parser("objects", help="list the objects").set_defaults(func=_cmd_objects)
+    assets_help = "asset folder(s) with model files and packs, ':'-separated (default: $E2R_ASSETS)"
+    for name, func in (("robots", _cmd_robots), ("objects", _cmd_objects)):
+        lp = sub.add_parser(name, help=f"list the {name} (built-in and packs), with whether their model files are found")
+        lp.add_argument("--assets", default=None, help=assets_help)
+        lp.set_defaults(func=func)
+    asp = sub.add_parser("assets", help="make asset packs (see docs/assets.md)")
+    asub = asp.add_subparsers(dest="assets_command", required=True)
+    imp = asub.add_parser("import-object", help="turn an .obj/.stl mesh into an object pack",
+                          description="Convex decomposition (V-HACD), inertia at uniform density, URDF re-origined "
+                                      "on its resting face, object.toml; written to OUT/objects/NAME/.")
+    imp.add_argument("mesh", metavar="MESH", help="the mesh (.obj or .stl)")
+    imp.add_argument("--name", required=True, help="pack name (the folder's name)")
+    imp.add_argument("--mass", required=True, type=float, help="mass in kg")
+    imp.add_argument("--scale", type=float, default=1.0, help="mesh units to metres (default 1)")
+    imp.add_argument("--out", default=".", help="asset folder to write into: the pack goes to OUT/objects/NAME (default .)")
+    imp.add_argument("--resolution", type=int, default=100_000, help="V-HACD voxels, 10000-16000000 (default 100000)")
+    imp.add_argument("--force", action="store_true", help="overwrite an existing pack")
+    imp.set_defaults(func=_cmd_import_object)
     ro = sub.add_parser("rollout", help="roll out genomes and print one JSON line per rollout")
     ro.add_argument("--robot", default=DEFAULT_ROBOT)
     ro.add_argument("--object", default=DEFAULT_OBJECT)
-    ro.add_argument("--assets", default=None, help="folder of robot/object packs")
+    ro.add_argument("--assets", default=None, help=assets_help)
     src = ro.add_mutually_exclusive_group(required=True)
     src.add_argument("--genomes", metavar="FILE.npy", help="(n, d) genomes in [-1, 1]")
     src.add_argument("--random", metavar="N", type=int, help="N uniform random genomes")
@@ -181,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Run an algorithm; defaults: e2r on kuka_claw + pb_mug, 1000 rollouts, seed 0.")
     rn.add_argument("--robot")
     rn.add_argument("--object")
+    rn.add_argument("--assets", default=None, help=assets_help)
     rn.add_argument("--algo", choices=["e2r", "nsmbs", "ns", "random"])
     rn.add_argument("--budget", type=int, help="rollouts, initial population included (default 1000)")
     rn.add_argument("--seed", type=int)
