@@ -224,6 +224,7 @@ class World:
             [[o if j in set(prim) else cl for j, o, cl in zip(r.gripper_joints, r.gripper_open, r.gripper_closed)]
              for prim in r.grasp_primitives]).reshape(len(r.grasp_primitives), len(r.gripper_joints))
         self._g_target_closed = self._g_closed
+        self._touch_set = frozenset(r.touch_links)
         self._control_dt = self.sim.time_step * r.sim_steps_per_control
         self._hold_steps = int(round(r.success.hold_s / self.sim.time_step))
         self._send_initial_targets()
@@ -359,7 +360,7 @@ class World:
         plan = self.controller.plan(genome)
         T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.T // 2
         ee = self.robot_spec.ee_link
-        self._touch_set = touch = set(self.robot_spec.touch_links)
+        touch = self._touch_set
         arm, grip = plan.arm, plan.grip
         path = out.ee_path[i]
         self._g_target_closed = self._g_closed if plan.primitive < 0 else self._g_closed_by_primitive[plan.primitive]
