@@ -28,6 +28,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from e2r.errors import AssetError
 from e2r.specs import ASSETS, PYBULLET_DATA, ObjectSpec, RobotSpec
 
@@ -294,3 +296,43 @@ __all__ = [
     "robot_pack",
     "spec_models",
 ]
+
+
+def object_mesh(obj) -> tuple:
+    """The object's surface as ``(vertices (v, 3), faces (f, 3))`` in its model (link) frame,
+    metres, as the first contact points are stored (``Outcomes.contact_point``).
+
+    Read from the URDF's first ``<visual>`` mesh (the true surface), else its first ``<collision>``
+    mesh, with the element's ``origin`` (xyz, rpy), the mesh ``scale`` and the object's
+    ``global_scaling`` applied. Raises AssetError when the model has no readable .obj mesh.
+    """
+    from e2r.metrics import read_obj
+    from e2r.specs import resolve_model
+
+    path = resolve_model(obj.root, obj.model)
+    if path.suffix.lower() != ".urdf":
+        raise AssetError(f"{path}: grasp coverage needs a URDF object model with an .obj mesh")
+    try:
+        link = ET.parse(path).getroot().find("link")
+    except ET.ParseError as exc:
+        raise AssetError(f"{path} is not valid XML ({exc})") from None
+    for tag in ("visual", "collision"):
+        for el in (link.findall(tag) if link is not None else []):
+            mesh = el.find("geometry/mesh")
+            if mesh is None or not mesh.get("filename", "").lower().endswith(".obj"):
+                continue
+            file = (path.parent / mesh.get("filename")).resolve()
+            if not file.is_file():
+                raise AssetError(f"{path}: mesh {file} not found")
+            v, f = read_obj(file)
+            scale = np.array([float(x) for x in mesh.get("scale", "1 1 1").split()])
+            origin = el.find("origin")
+            xyz = np.array([float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
+            rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            cr, sr, cp, sp, cy, sy = (np.cos(rpy[0]), np.sin(rpy[0]), np.cos(rpy[1]), np.sin(rpy[1]),
+                                      np.cos(rpy[2]), np.sin(rpy[2]))
+            rot = np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                            [-sp, cp * sr, cp * cr]])  # URDF: R = Rz(yaw) Ry(pitch) Rx(roll)
+            return ((v * scale) @ rot.T + xyz) * obj.global_scaling, f
+    raise AssetError(f"{path} has no .obj visual or collision mesh to measure grasp coverage on")

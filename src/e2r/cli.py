@@ -180,6 +180,55 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from e2r.campaign import Campaign, load_campaign, run_campaign
+
+    if args.assets is not None:  # every run builds its task from $E2R_ASSETS
+        from e2r.specs import ASSETS_ENV, asset_folders
+
+        os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
+    out = Path(args.out)
+    if args.report_only:
+        c = load_campaign(out)
+    else:
+        params = {}
+        for item in args.set or []:
+            if "=" not in item:
+                raise E2RError(f"--set expects NAME=VALUE, got {item!r}")
+            k, v = item.split("=", 1)
+            params[k.strip()] = _parse_value(v.strip())
+        if args.seeds < 1:
+            raise E2RError("--seeds K needs K >= 1 (seeds 0..K-1)")
+        run_args = []
+        if args.executor is not None:
+            run_args += ["--executor", args.executor]
+        if args.workers is not None:
+            run_args += ["--workers", str(args.workers)]
+        c = Campaign(robots=args.robots, objects=args.objects, algos=args.algos, seeds=list(range(args.seeds)),
+                     budget=args.budget, params=params, run_args=run_args)
+        _check_names(c.robots, c.objects)
+        counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress)
+        print(json.dumps({"out": str(out), **counts}), flush=True)
+        if counts["failed"]:
+            print(f"e2r: {counts['failed']} run(s) failed (see their stderr.log); run the same command again to resume "
+                  "them", file=sys.stderr)
+    if not args.no_report:
+        from e2r.report import write_report
+
+        files = write_report(out, c)
+        print(json.dumps({"report": [str(f) for f in files]}))
+    return 0
+
+
+def _check_names(robots: list[str], objects: list[str]) -> None:
+    """Fail before any run on an unknown robot/object or a missing model file."""
+    from e2r.task import make_task
+
+    for r in robots:
+        for o in objects:
+            make_task(r, o)
+
+
 def _add_file_log(out: Path) -> None:
     if out.exists() and not out.is_dir():
         return
@@ -240,6 +289,25 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--set", action="append", metavar="NAME=VALUE", help="any other hyper-parameter (repeatable)")
     rn.add_argument("--no-progress", action="store_true", help="no progress bar")
     rn.set_defaults(func=_cmd_run)
+    cp = sub.add_parser("compare", help="run every robot x object x algorithm x seed, then write a report",
+                        description="A resumable campaign: finished runs are kept, unfinished ones resume. "
+                                    "Writes DIR/report.md (+ .json, runs.csv, figures).")
+    cp.add_argument("--robots", nargs="+", default=[DEFAULT_ROBOT])
+    cp.add_argument("--objects", nargs="+", default=[DEFAULT_OBJECT])
+    cp.add_argument("--algos", nargs="+", default=["e2r", "nsmbs", "ns", "random"],
+                    choices=["e2r", "nsmbs", "ns", "random"])
+    cp.add_argument("--seeds", type=int, default=5, help="K: seeds 0..K-1 (default 5)")
+    cp.add_argument("--budget", type=int, default=1000, help="rollouts per run (default 1000)")
+    cp.add_argument("--out", required=True, help="campaign directory")
+    cp.add_argument("--jobs", type=int, default=1, help="runs at once (default 1)")
+    cp.add_argument("--assets", default=None, help=assets_help)
+    cp.add_argument("--set", action="append", metavar="NAME=VALUE", help="hyper-parameter for every run (repeatable)")
+    cp.add_argument("--executor", choices=["serial", "process", "dask"], default=None, help="each run's executor")
+    cp.add_argument("--workers", type=int, default=None, help="each run's workers")
+    cp.add_argument("--report-only", action="store_true", help="only (re)write the report of DIR")
+    cp.add_argument("--no-report", action="store_true", help="run, but do not write the report")
+    cp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cp.set_defaults(func=_cmd_compare)
     return parser
 
 

@@ -586,3 +586,43 @@ def mann_whitney(a: Iterable[float], b: Iterable[float]) -> float:
         return 1.0
     p = float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
     return 1.0 if math.isnan(p) else p
+
+
+class CoverageTracker:
+    """AC and GC of the successes seen so far, updated batch by batch (used to log them per generation).
+
+    ``box_lo``, ``box_hi``: the operational space (m); ``surface_points``: dense samples of the
+    object surface (object frame), for the GC fraction (optional).
+    """
+
+    def __init__(self, box_lo, box_hi, cell: float = AC_CELL, voxel: float = GC_VOXEL,
+                 surface_points: np.ndarray | None = None) -> None:
+        self.box_lo, self.box_hi, self.cell, self.voxel = box_lo, box_hi, cell, voxel
+        self._n_cells = n_cells(box_lo, box_hi, cell)
+        self._cells = np.zeros(0, np.int64)
+        self._voxels = np.zeros((0, 3), np.int64)
+        self._surface = None if surface_points is None else surface_voxels(surface_points, voxel)
+
+    def add(self, paths: Any, contact_points: np.ndarray) -> None:
+        """Add successes: their paths (any form of :func:`approach_coverage`) and first contacts (n, 3)."""
+        self._cells = np.union1d(self._cells, visited_cells(paths, self.box_lo, self.box_hi, self.cell))
+        cv = contact_voxels(contact_points, self.voxel)
+        if len(cv):
+            self._voxels = np.unique(np.concatenate([self._voxels, cv]), axis=0)
+
+    @property
+    def ac(self) -> float:
+        """Approach coverage in [0, 1]."""
+        return len(self._cells) / self._n_cells
+
+    @property
+    def gc(self) -> int:
+        """Grasp coverage: voxels holding a first contact."""
+        return int(len(self._voxels))
+
+    @property
+    def gc_fraction(self) -> float | None:
+        """Share of the object's surface voxels holding a first contact (None without a surface)."""
+        if self._surface is None or not len(self._surface):
+            return None
+        return float(_rows_in(self._voxels, self._surface).sum()) / len(self._surface)

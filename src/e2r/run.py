@@ -152,6 +152,22 @@ def _generation_metrics(algo, outcomes, info: dict, first_success: int | None, w
     }
 
 
+def coverage_tracker(task):
+    """A :class:`e2r.metrics.CoverageTracker` on the task's operational space and object surface
+    (the GC fraction is left out, with a warning, when the object's mesh cannot be read)."""
+    from e2r.assets import object_mesh
+    from e2r.metrics import CoverageTracker, sample_mesh_surface
+
+    lo, hi = task.robot.scene.op_space()
+    try:
+        v, f = object_mesh(task.object)
+        surface = sample_mesh_surface(v, f, 200_000, 0)
+    except E2RError as exc:
+        log.warning("no grasp-coverage fraction: %s", exc)
+        surface = None
+    return CoverageTracker(lo, hi, surface_points=surface)
+
+
 def prepare_dir(out: Path, resume: bool, force: bool) -> None:
     """Refuse to clobber: a DIR holding a run (any run file but the log) needs ``resume`` or ``force``.
     ``force`` deletes only e2r's own files."""
@@ -221,6 +237,10 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     elif resume:
         _truncate_metrics(out / "metrics.jsonl", -1)
     write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe()})
+    coverage = coverage_tracker(task)
+    if len(algo.successes):
+        prev = algo.successes.outcomes
+        coverage.add(prev.ee_path, prev.contact_point)
     evaluate = evaluate or task.evaluate
 
     def checkpoint(wall: float) -> None:
@@ -240,7 +260,13 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
             if first_success is None and len(algo.successes):
                 first_success = int(algo.successes.rollout_index.min())
             wall = wall_before + time.perf_counter() - t_start
-            metrics.write(json.dumps(_generation_metrics(algo, outcomes, info, first_success, wall)) + "\n")
+            won = np.asarray(outcomes.success, bool)
+            if won.any():
+                coverage.add(outcomes.ee_path[won], outcomes.contact_point[won])
+            record = _generation_metrics(algo, outcomes, info, first_success, wall)
+            record.update(approach_coverage=coverage.ac, grasp_coverage=coverage.gc,
+                          grasp_coverage_fraction=coverage.gc_fraction)
+            metrics.write(json.dumps(record) + "\n")
             metrics.flush()
             gens_here += 1
             if bar is not None:

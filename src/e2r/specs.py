@@ -14,6 +14,8 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from e2r.errors import AssetError
 
 Vec3 = tuple[float, float, float]
@@ -67,6 +69,20 @@ class SceneSpec:
     table_friction: float = 0.5
     object_xy: tuple[float, float] = (0.0, 0.1)
     """Where the object is spawned on the table (world x, y, metres)."""
+    op_space_half_xy: tuple[float, float] = (0.4, 0.4)
+    """Operational space for approach coverage: a box centred on ``object_xy`` with these x, y
+    half-widths (metres) ..."""
+    op_space_height: float = 0.6
+    """... from the table top up to this height above it (metres)."""
+
+    def op_space(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) world corners of the operational space (metres, (3,) each), where the
+        end-effector positions of successful approaches are binned for approach coverage."""
+        x, y = self.object_xy
+        hx, hy = self.op_space_half_xy
+        lo = np.array([x - hx, y - hy, self.top_z])
+        hi = np.array([x + hx, y + hy, self.top_z + self.op_space_height])
+        return lo, hi
 
 
 @dataclass(frozen=True)
