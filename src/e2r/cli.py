@@ -1,4 +1,4 @@
-"""Command line: ``e2r robots | objects | rollout | run | assets import-object``.
+"""Command line: ``e2r robots | objects | rollout | run | compare | plot | replay | assets import-object``.
 
 User errors print one line (``e2r: error: ...``) and exit with status 2, without a traceback.
 """
@@ -172,7 +172,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         resume = False
     _add_file_log(out)
     try:
-        summary = run(cfg, out, resume=resume, force=args.force, progress=not args.no_progress)
+        summary = run(cfg, out, resume=resume, force=args.force, progress=not args.no_progress,
+                      executor=args.executor, workers=_workers(args), scheduler=args.scheduler,
+                      chunk_size=args.chunk_size)
     except KeyboardInterrupt as exc:
         print(f"e2r: {exc or 'interrupted'}", file=sys.stderr)
         return 130
@@ -202,8 +204,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         run_args = []
         if args.executor is not None:
             run_args += ["--executor", args.executor]
-        if args.workers is not None:
-            run_args += ["--workers", str(args.workers)]
+        run_args += ["--workers", str(args.workers if args.workers is not None else 1)]
         c = Campaign(robots=args.robots, objects=args.objects, algos=args.algos, seeds=list(range(args.seeds)),
                      budget=args.budget, params=params, run_args=run_args)
         _check_names(c.robots, c.objects)
@@ -229,6 +230,17 @@ def _check_names(robots: list[str], objects: list[str]) -> None:
             make_task(r, o)
 
 
+def _workers(args: argparse.Namespace) -> int:
+    """--workers, default: every usable core (1 with --executor serial)."""
+    from e2r.executors import default_workers
+
+    if args.workers is not None:
+        if args.workers < 1:
+            raise E2RError(f"--workers must be >= 1, got {args.workers}")
+        return args.workers
+    return 1 if args.executor == "serial" else default_workers()
+
+
 def _add_file_log(out: Path) -> None:
     if out.exists() and not out.is_dir():
         return
@@ -237,6 +249,16 @@ def _add_file_log(out: Path) -> None:
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     logging.getLogger().addHandler(handler)
     logging.getLogger("e2r").setLevel(min(logging.getLogger("e2r").getEffectiveLevel(), logging.INFO))
+
+
+def _executor_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--executor", choices=["serial", "process", "dask"], default=None,
+                   help="where rollouts run (default: process pool when --workers > 1, dask with --scheduler)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: every usable core)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="join this Dask scheduler (e.g. one started by dask-jobqueue) instead of a local cluster")
+    p.add_argument("--chunk-size", dest="chunk_size", type=int, default=None,
+                   help="genomes per work message (default: about 4 chunks per worker per batch)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -288,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"hyper-parameter {kw}")
     rn.add_argument("--set", action="append", metavar="NAME=VALUE", help="any other hyper-parameter (repeatable)")
     rn.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _executor_args(rn)
     rn.set_defaults(func=_cmd_run)
     cp = sub.add_parser("compare", help="run every robot x object x algorithm x seed, then write a report",
                         description="A resumable campaign: finished runs are kept, unfinished ones resume. "
@@ -303,11 +326,15 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--assets", default=None, help=assets_help)
     cp.add_argument("--set", action="append", metavar="NAME=VALUE", help="hyper-parameter for every run (repeatable)")
     cp.add_argument("--executor", choices=["serial", "process", "dask"], default=None, help="each run's executor")
-    cp.add_argument("--workers", type=int, default=None, help="each run's workers")
+    cp.add_argument("--workers", type=int, default=None,
+                    help="each run's workers (default 1: --jobs runs at once keep the cores busy)")
     cp.add_argument("--report-only", action="store_true", help="only (re)write the report of DIR")
     cp.add_argument("--no-report", action="store_true", help="run, but do not write the report")
     cp.add_argument("--no-progress", action="store_true", help="no progress bar")
     cp.set_defaults(func=_cmd_compare)
+    from e2r.replay import add_replay_parser
+
+    add_replay_parser(sub)
     return parser
 
 
@@ -315,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    for h in logging.getLogger().handlers:  # the console stays quiet unless -v; run.log gets INFO
+        h.setLevel(logging.DEBUG if args.verbose else logging.WARNING)
     try:
         return args.func(args)
     except E2RError as exc:

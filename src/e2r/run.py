@@ -198,13 +198,16 @@ def load_run_config(out: Path) -> RunConfig:
 
 
 def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, force: bool = False,
-        progress: bool = True, evaluate=None, stop_after: int | None = None) -> dict:
+        progress: bool = True, evaluate=None, stop_after: int | None = None, executor: str | None = None,
+        workers: int = 1, scheduler: str | None = None, chunk_size: int | None = None) -> dict:
     """Run ``cfg`` into ``out_dir`` and return the summary.
 
-    ``evaluate`` (genomes -> Outcomes) defaults to the task's; ``stop_after`` stops (with a
-    checkpoint) after that many generations of this call, as a signal would.
+    Rollouts run on ``executor`` ("serial", "process" or "dask"; default "process" when
+    ``workers`` > 1, "dask" with a ``scheduler`` address, else "serial"; see
+    :mod:`e2r.executors`): the results do not depend on it. ``evaluate`` (genomes -> Outcomes)
+    replaces the executor (tests); ``stop_after`` stops (with a checkpoint) after that many
+    generations of this call, as a signal would.
     """
-    from e2r.repertoire import save_repertoire
     from e2r.task import make_task
 
     out = Path(out_dir)
@@ -237,11 +240,29 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     elif resume:
         _truncate_metrics(out / "metrics.jsonl", -1)
     write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe()})
+    pool = None
+    if evaluate is None:
+        from e2r.executors import make_executor
+
+        pool = make_executor(task, executor, workers, scheduler, chunk_size)
+        evaluate = pool.evaluate
+        log.info("executor %s with %d worker(s)", pool.name, pool.workers)
+    try:
+        return _loop(cfg, out, task, algo, evaluate, ckpt, first_success, wall_before, progress, stop_after, pool)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_success, wall_before: float,
+          progress: bool, stop_after: int | None, pool) -> dict:
+    """The generation loop of :func:`run`: ask, evaluate, tell, log, checkpoint; then the outputs."""
+    from e2r.repertoire import save_repertoire
+
     coverage = coverage_tracker(task)
     if len(algo.successes):
         prev = algo.successes.outcomes
         coverage.add(prev.ee_path, prev.contact_point)
-    evaluate = evaluate or task.evaluate
 
     def checkpoint(wall: float) -> None:
         save_tree(ckpt, algo.state_dict(), meta={"config_digest": cfg.digest(), "first_success_rollout": first_success,
@@ -296,6 +317,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
         "first_success_rollout": first_success,
         "wall_s": round(wall, 3),
         "finished": stopped is None,
+        "executor": None if pool is None else {"name": pool.name, "workers": pool.workers, **pool.stats},
         "versions": _versions(),
     }
     write_json(out / "summary.json", summary)

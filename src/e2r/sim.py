@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from e2r._pybullet import pb
 from e2r.controller import controller_for
-from e2r.errors import AssetError
+from e2r.errors import AssetError, E2RError
 from e2r.assets import check_model
 from e2r.outcome import Outcomes, apply_eligibility, canonical_quaternion, empty_outcomes
 from e2r.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
@@ -46,15 +47,23 @@ class World:
     """One physics client holding the scene for ``robot`` and ``obj``.
 
     Build it once per process; :meth:`evaluate` then runs any number of rollouts, each starting from
-    ``restoreState`` of the settled scene.
+    ``restoreState`` of the settled scene. ``connection_mode`` is the pybullet client kind
+    (``pb.DIRECT``; ``pb.GUI`` opens a window, for ``e2r replay --gui``).
     """
 
-    def __init__(self, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig | None = None) -> None:
+    def __init__(self, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig | None = None,
+                 connection_mode: int | None = None) -> None:
         self.robot_spec = robot = robot.for_object(obj.name)
         self.object_spec = obj
         self.sim = sim or SimConfig()
         self.controller = controller_for(robot, self.sim)
-        self.cid = pb.connect(pb.DIRECT)
+        self.cid = None
+        mode = pb.DIRECT if connection_mode is None else connection_mode
+        cid = pb.connect(mode)
+        if cid < 0:
+            raise E2RError("cannot open a pybullet GUI window (no display, or another GUI client is already open)"
+                           if mode == pb.GUI else f"cannot connect to pybullet (connection mode {mode})")
+        self.cid = cid
         try:
             self._build()
         except Exception:
@@ -352,10 +361,25 @@ class World:
             self._rollout(g[i], out, i)
         return apply_eligibility(out)
 
-    def _rollout(self, genome: np.ndarray, out: Outcomes, i: int, record: list | None = None) -> int:
+    def rollout_one(self, genome: np.ndarray, on_step: Callable[[int], None] | None = None) -> Outcomes:
+        """Roll out one genome (d,) (checked and clipped); a 1-row Outcomes, like :meth:`evaluate`.
+
+        ``on_step(t)`` is called after the physics steps of every control step ``t`` (``0..T-1``),
+        then, when the object is held, every ``k`` physics steps of the hold (``t = T, T + 1, ...``);
+        it may read the scene (e.g. render it) but must not change it.
+        """
+        g = self.controller.check(genome)
+        if len(g) != 1:
+            raise E2RError(f"rollout_one takes one genome, got {len(g)}; use evaluate for a batch")
+        out = empty_outcomes(1, self.controller.T)
+        self._rollout(g[0], out, 0, on_step=on_step)
+        return apply_eligibility(out)
+
+    def _rollout(self, genome: np.ndarray, out: Outcomes, i: int, record: list | None = None,
+                 on_step: Callable[[int], None] | None = None) -> int:
         """One rollout of a clipped genome; writes row ``i`` of ``out`` and returns the number of
         physics steps taken. ``record`` collects the motor commands sent at each control step (for
-        the bare-stepping benchmark)."""
+        the bare-stepping benchmark); ``on_step`` is the per-step hook of :meth:`rollout_one`."""
         c, body, obj = self.cid, self.robot, self.obj
         plan = self.controller.plan(genome)
         T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.T // 2
@@ -392,6 +416,8 @@ class World:
                     record.append(("grip", t, last_grip))
             for _ in range(k):
                 step(physicsClientId=c)
+            if on_step is not None:
+                on_step(t)
             if t_touch < 0 or t == half:
                 ls = get_link(body, ee, physicsClientId=c)
                 if t == half:
@@ -427,8 +453,16 @@ class World:
             self._send_arm(here)
             if record is not None:
                 record.append(("arm", T, here))
-            for _ in range(self._hold_steps):
-                step(physicsClientId=c)
+            if on_step is None:
+                for _ in range(self._hold_steps):
+                    step(physicsClientId=c)
+            else:  # the same physics steps, with the hook called after every k of them
+                for j in range(self._hold_steps):
+                    step(physicsClientId=c)
+                    if (j + 1) % k == 0:
+                        on_step(T + j // k)
+                if self._hold_steps % k:
+                    on_step(T + self._hold_steps // k)
             success = self._grasped()
         out.success[i] = success
         out.b3[i] = canonical_quaternion(out.b3[i])
