@@ -180,7 +180,8 @@ def test_read_obj_and_unit_cube_surface_voxels(tmp_path):
     cp = np.array([[0.0001, 0.02, 0.02], [0.0002, 0.021, 0.025], [0.0499, 0.0499, 0.0499], [0.025, 0.025, 0.025]])
     gc = M.grasp_coverage(cp, 0.01, surface_points=M.sample_mesh_surface(cube, f, 20000, rng=2))
     assert gc["count"] == 3 and gc["n_surface"] == 98 and gc["off_surface"] == 1
-    assert gc["fraction"] == pytest.approx(2 / 98)
+    # the fraction snaps each contact to the nearest surface sample: the inner one lands on a face voxel
+    assert gc["fraction"] == pytest.approx(3 / 98)
 
 
 def test_read_obj_errors(tmp_path):
@@ -308,3 +309,21 @@ def test_mann_whitney():
     assert 0.0 < p <= 1.0
     with pytest.raises(E2RError):
         M.mann_whitney([], [1])
+
+
+def test_coverage_tracker_accumulates_like_the_batch_metrics():
+    rng = np.random.default_rng(3)
+    lo, hi = np.zeros(3), np.full(3, 0.4)
+    paths = rng.uniform(-0.05, 0.45, (6, 20, 3))
+    paths[:, 12:] = np.nan  # NaN after touch, as Outcomes.ee_path
+    cps = rng.uniform(0, 0.05, (6, 3))
+    cps[4] = np.nan
+    surface = rng.uniform(0, 0.05, (5000, 3))
+    tr = M.CoverageTracker(lo, hi, surface_points=surface)
+    assert tr.ac == 0.0 and tr.gc == 0 and tr.gc_fraction == 0.0
+    tr.add(paths[:2], cps[:2])
+    tr.add(paths[2:], cps[2:])
+    assert tr.ac == pytest.approx(M.approach_coverage(paths, lo, hi))
+    gc = M.grasp_coverage(cps, surface_points=surface)
+    assert tr.gc == gc["count"] and tr.gc_fraction == pytest.approx(gc["fraction"])
+    assert M.CoverageTracker(lo, hi).gc_fraction is None

@@ -333,7 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--no-progress", action="store_true", help="no progress bar")
     cp.set_defaults(func=_cmd_compare)
     from e2r.replay import add_replay_parser
+    from e2r.report import add_plot_parser
 
+    add_plot_parser(sub)
     add_replay_parser(sub)
     return parser
 

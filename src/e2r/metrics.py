@@ -333,6 +333,22 @@ def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.isin(pack(a), pack(b))
 
 
+def snap_to_surface(points: np.ndarray, surface_points: np.ndarray) -> np.ndarray:
+    """Each finite point ``(n, 3)`` replaced by its nearest surface sample (``(m, 3)``, cKDTree);
+    non-finite rows are dropped. Contacts lie on the collision geometry (convex pieces plus a
+    ~1 mm margin), a few mm off the visual surface, so the GC *fraction* counts the surface voxel
+    of the nearest surface point, not the raw voxel of the contact."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    sp = np.asarray(surface_points, dtype=np.float64).reshape(-1, 3)
+    sp = sp[np.all(np.isfinite(sp), axis=1)]
+    if not len(p) or not len(sp):
+        return np.zeros((0, 3))
+    return sp[cKDTree(sp).query(p)[1]]
+
+
 def grasp_coverage(contact_points: np.ndarray, voxel: float = GC_VOXEL, surface_points: np.ndarray | None = None) -> dict:
     """Grasp coverage GC of first-contact points ``(n, 3)`` (object frame, m; NaN rows ignored).
 
@@ -350,7 +366,9 @@ def grasp_coverage(contact_points: np.ndarray, voxel: float = GC_VOXEL, surface_
         if len(sv) == 0:
             raise MetricsError("surface_points hold no finite point")
         on = _rows_in(cv, sv)
-        out.update(fraction=float(on.sum()) / len(sv), n_surface=int(len(sv)), off_surface=int((~on).sum()))
+        snapped = contact_voxels(snap_to_surface(contact_points, surface_points), voxel)
+        out.update(fraction=float(_rows_in(snapped, sv).sum()) / len(sv), n_surface=int(len(sv)),
+                   off_surface=int((~on).sum()))
     return out
 
 
@@ -483,8 +501,17 @@ def coverage_curves(rollout_index: np.ndarray, paths: Any, contact_points: np.nd
         sv = surface_voxels(surface_points, voxel)
         if len(sv) == 0:
             raise MetricsError("surface_points hold no finite point")
-        on = _rows_in(uniq, sv)
-        out["gc_fraction"] = np.searchsorted(np.sort(first_vox[on]), cps, side="left") / len(sv)
+        snapped = np.full_like(cp, np.nan)
+        snapped[finite] = snap_to_surface(cp[finite], surface_points)
+        svox = _voxel_index(snapped[finite], voxel)
+        if len(svox):
+            su, sinv = np.unique(svox, axis=0, return_inverse=True)
+            first_s = np.full(len(su), np.iinfo(np.int64).max, np.int64)
+            np.minimum.at(first_s, sinv.reshape(-1), rf)
+            first_s = first_s[_rows_in(su, sv)]
+        else:
+            first_s = np.zeros(0, np.int64)
+        out["gc_fraction"] = np.searchsorted(np.sort(first_s), cps, side="left") / len(sv)
     return out
 
 
@@ -601,7 +628,9 @@ class CoverageTracker:
         self._n_cells = n_cells(box_lo, box_hi, cell)
         self._cells = np.zeros(0, np.int64)
         self._voxels = np.zeros((0, 3), np.int64)
+        self._surface_points = surface_points
         self._surface = None if surface_points is None else surface_voxels(surface_points, voxel)
+        self._snapped = np.zeros((0, 3), np.int64)
 
     def add(self, paths: Any, contact_points: np.ndarray) -> None:
         """Add successes: their paths (any form of :func:`approach_coverage`) and first contacts (n, 3)."""
@@ -609,6 +638,9 @@ class CoverageTracker:
         cv = contact_voxels(contact_points, self.voxel)
         if len(cv):
             self._voxels = np.unique(np.concatenate([self._voxels, cv]), axis=0)
+            if self._surface_points is not None:
+                sn = contact_voxels(snap_to_surface(contact_points, self._surface_points), self.voxel)
+                self._snapped = np.unique(np.concatenate([self._snapped, sn]), axis=0)
 
     @property
     def ac(self) -> float:
@@ -625,4 +657,4 @@ class CoverageTracker:
         """Share of the object's surface voxels holding a first contact (None without a surface)."""
         if self._surface is None or not len(self._surface):
             return None
-        return float(_rows_in(self._voxels, self._surface).sum()) / len(self._surface)
+        return float(_rows_in(self._snapped, self._surface).sum()) / len(self._surface)

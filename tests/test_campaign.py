@@ -1,0 +1,67 @@
+"""e2r compare on real (tiny) runs: every cell runs once, finished runs are kept, a failed run
+is reported and the others still finish, and the report lists every cell."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from e2r.campaign import Campaign, run_campaign, run_dir, run_state
+from e2r.cli import main
+from e2r.errors import E2RError
+
+pytestmark = pytest.mark.sim
+
+TINY = {"mu": 4, "lambda_": 4}
+
+
+def test_campaign_runs_keeps_and_resumes(tmp_path):
+    c = Campaign(robots=["kuka_claw"], objects=["pb_mug"], algos=["e2r", "random"], seeds=[0, 1], budget=8,
+                 params=TINY, run_args=["--workers", "1"])
+    assert run_campaign(c, tmp_path, jobs=2, progress=False) == {"done": 0, "ran": 4, "failed": 0}
+    for robot, obj, algo, seed in c.cells():
+        d = run_dir(tmp_path, robot, obj, algo, seed)
+        s = json.loads((d / "summary.json").read_text())
+        assert s["finished"] and s["rollouts"] == 8 and (s["algo"], s["seed"]) == (algo, seed)
+    again = run_campaign(c, tmp_path, jobs=2, progress=False)
+    assert again == {"done": 4, "ran": 0, "failed": 0}  # nothing re-run
+    # a larger budget resumes every run from its checkpoint (same config digest)
+    c.budget = 12
+    d = run_dir(tmp_path, "kuka_claw", "pb_mug", "e2r", 0)
+    assert run_state(d, 12) == "resume"
+    assert run_campaign(c, tmp_path, jobs=2, progress=False) == {"done": 0, "ran": 4, "failed": 0}
+    assert json.loads((d / "summary.json").read_text())["rollouts"] == 12
+    lines = (d / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(x)["rollouts"] for x in lines] == [4, 8, 12]
+    assert "approach_coverage" in json.loads(lines[-1]) and "grasp_coverage" in json.loads(lines[-1])
+
+
+def test_failed_run_is_reported_and_others_finish(tmp_path):
+    c = Campaign(robots=["no_such_robot", "kuka_claw"], objects=["pb_mug"], algos=["random"], seeds=[0], budget=8,
+                 params=TINY, run_args=["--workers", "1"])
+    assert run_campaign(c, tmp_path, jobs=1, progress=False) == {"done": 0, "ran": 1, "failed": 1}
+    err = run_dir(tmp_path, "no_such_robot", "pb_mug", "random", 0) / "stderr.log"
+    assert "e2r: error:" in err.read_text() and "no_such_robot" in err.read_text()
+    assert run_state(run_dir(tmp_path, "kuka_claw", "pb_mug", "random", 0), 8) == "done"
+
+
+def test_compare_cli_bad_input(tmp_path, capsys):
+    assert main(["compare", "--robots", "no_such_robot", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
+    assert "no_such_robot" in capsys.readouterr().err
+    assert main(["compare", "--seeds", "0", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
+    with pytest.raises(E2RError, match="unknown algorithm"):
+        Campaign(robots=["kuka_claw"], objects=["pb_mug"], algos=["cma"], seeds=[0], budget=10)
+    assert main(["compare", "--report-only", "--out", str(tmp_path / "none")]) == 2
+    assert "not a campaign directory" in capsys.readouterr().err
+
+
+def test_compare_cli_end_to_end_writes_the_report(tmp_path, capsys):
+    out = tmp_path / "c"
+    args = ["compare", "--algos", "e2r", "random", "--seeds", "2", "--budget", "8", "--set", "mu=4", "--set",
+            "lambda_=4", "--jobs", "2", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert '"ran": 4' in printed and (out / "report.md").exists() and (out / "runs.csv").exists()
+    report = json.loads((out / "report.json").read_text())
+    assert len(report["runs"]) == 4
