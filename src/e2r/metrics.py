@@ -632,9 +632,10 @@ class CoverageTracker:
         self._surface = None if surface_points is None else surface_voxels(surface_points, voxel)
         self._snapped = np.zeros((0, 3), np.int64)
 
-    def add(self, paths: Any, contact_points: np.ndarray) -> None:
+    def add(self, paths: Any, contact_points: np.ndarray, offsets: np.ndarray | None = None) -> None:
         """Add successes: their paths (any form of :func:`approach_coverage`) and first contacts (n, 3)."""
-        self._cells = np.union1d(self._cells, visited_cells(paths, self.box_lo, self.box_hi, self.cell))
+        self._cells = np.union1d(self._cells, visited_cells(paths, self.box_lo, self.box_hi, self.cell,
+                                                            offsets=offsets))
         cv = contact_voxels(contact_points, self.voxel)
         if len(cv):
             self._voxels = np.unique(np.concatenate([self._voxels, cv]), axis=0)

@@ -40,7 +40,7 @@ _ROW_FIELDS = ("t_touch", "t_close", "b1", "b2", "b3", "b4", "b5", "contact_poin
 def save_repertoire(out_dir: str | Path, successes, meta: dict) -> None:
     """Write ``successes`` (an :class:`e2r.core.archive.SuccessArchive`) into ``out_dir``."""
     out = Path(out_dir)
-    o = successes.outcomes
+    o = successes.descriptor_outcomes
     n = len(successes)
     arrays: dict[str, np.ndarray] = {
         "genome": np.asarray(successes.genomes, np.float64).reshape(n, successes.genome_dim),
@@ -49,13 +49,8 @@ def save_repertoire(out_dir: str | Path, successes, meta: dict) -> None:
     }
     for name in _ROW_FIELDS:
         arrays[name] = np.asarray(getattr(o, name))
-    paths, offsets = [], [0]
-    for i in range(n):
-        p = o.ee_path[i]
-        p = p[~np.isnan(p).any(axis=1)]
-        paths.append(p.astype(np.float32))
-        offsets.append(offsets[-1] + len(p))
-    arrays["ee_path"] = np.concatenate(paths) if paths else np.zeros((0, 3), np.float32)
+    flat, offsets = successes.paths()
+    arrays["ee_path"] = np.asarray(flat, np.float32).reshape(-1, 3)
     arrays["ee_path_offsets"] = np.asarray(offsets, np.int64)
     tmp = out / "repertoire.npz.tmp"
     with open(tmp, "wb") as fh:

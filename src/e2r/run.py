@@ -261,8 +261,8 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
 
     coverage = coverage_tracker(task)
     if len(algo.successes):
-        prev = algo.successes.outcomes
-        coverage.add(prev.ee_path, prev.contact_point)
+        flat, offsets = algo.successes.paths()
+        coverage.add(flat, algo.successes.descriptor_outcomes.contact_point, offsets=offsets)
 
     def checkpoint(wall: float) -> None:
         save_tree(ckpt, algo.state_dict(), meta={"config_digest": cfg.digest(), "first_success_rollout": first_success,

@@ -131,7 +131,7 @@ class E2R(NoveltyAlgorithm):
         """Rows of ``a_s`` that :meth:`regenerate` would take: approach group first, then prehension."""
         n_s = len(self._successes)
         n_r = max(1, min(self.mu, n_s) // 2)
-        desc = self.descriptors(self._successes.outcomes)
+        desc = self.descriptors(self._successes.descriptor_outcomes)
         names = APPROACH + PREHENSION
         nov = multi_novelty({n: desc[n] for n in names}, {n: desc[n] for n in names}, self.k, True, self.knn_backend)
         approach = most_novel(nov["b4"] + nov["b5"], n_r)
@@ -146,7 +146,7 @@ class E2R(NoveltyAlgorithm):
         """Replace the population by the most novel successes (see the class docstring)."""
         idx = self.regeneration_indices()
         self._population = np.array(self._successes.genomes[idx])
-        self._pop_outcomes = self._successes.outcomes[idx]
+        self._pop_outcomes = self._successes.rows(idx)
         self.last_regeneration = idx
         self.n_regenerations += 1
         logger.debug("E2R regeneration: %d individuals from %d successes", len(idx), len(self._successes))
