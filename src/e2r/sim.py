@@ -308,10 +308,9 @@ class World:
         lo, hi = boxes[:, 0], boxes[:, 1]
         a, b = self._pair_rows[:, 0], self._pair_rows[:, 1]
         overlap = np.all((lo[a] <= hi[b]) & (lo[b] <= hi[a]), axis=1)
-        for la, lb in self._pairs[overlap]:
-            for cp in pb.getClosestPoints(body, body, 0.0, int(la), int(lb), physicsClientId=c):
-                if cp[8] < -SELF_COLLISION_DEPTH:
-                    return True
+        for la, lb in self._pairs[overlap]:  # only points deeper than the threshold are returned
+            if pb.getClosestPoints(body, body, -SELF_COLLISION_DEPTH, int(la), int(lb), physicsClientId=c):
+                return True
         return False
 
     def _grasped(self) -> bool:
