@@ -223,6 +223,9 @@ class World:
         self._pair_links = np.unique(self._pairs) if len(pairs) else np.zeros(0, np.int64)
         lut = {int(link): i for i, link in enumerate(self._pair_links)}
         self._pair_rows = np.array([[lut[a], lut[b]] for a, b in pairs], dtype=np.int64).reshape(-1, 2)
+        # plain-Python copies for the per-step check (numpy's per-call overhead dominates at this size)
+        self._pair_links_py = [int(link) for link in self._pair_links]
+        self._pair_list_py = [(lut[a], lut[b], int(a), int(b)) for a, b in pairs]
         self._arm_ids = list(r.arm_joints)
         self._arm_force = list(r.arm_force)
         self._arm_vmax = list(r.arm_max_velocity)
@@ -304,13 +307,14 @@ class World:
         if not len(self._pairs):
             return False
         c, body = self.cid, self.robot
-        boxes = np.array([pb.getAABB(body, int(link), physicsClientId=c) for link in self._pair_links])  # (L, 2, 3)
-        lo, hi = boxes[:, 0], boxes[:, 1]
-        a, b = self._pair_rows[:, 0], self._pair_rows[:, 1]
-        overlap = np.all((lo[a] <= hi[b]) & (lo[b] <= hi[a]), axis=1)
-        for la, lb in self._pairs[overlap]:  # only points deeper than the threshold are returned
-            if pb.getClosestPoints(body, body, -SELF_COLLISION_DEPTH, int(la), int(lb), physicsClientId=c):
-                return True
+        get_aabb, closest, depth = pb.getAABB, pb.getClosestPoints, -SELF_COLLISION_DEPTH
+        boxes = [get_aabb(body, link, physicsClientId=c) for link in self._pair_links_py]  # ((lo), (hi)) each
+        for ia, ib, la, lb in self._pair_list_py:
+            (alo, ahi), (blo, bhi) = boxes[ia], boxes[ib]
+            if (alo[0] <= bhi[0] and blo[0] <= ahi[0] and alo[1] <= bhi[1] and blo[1] <= ahi[1]
+                    and alo[2] <= bhi[2] and blo[2] <= ahi[2]):  # AABBs overlap: exact query, in pair order
+                if closest(body, body, depth, la, lb, physicsClientId=c):  # only points deeper than 1 mm
+                    return True
         return False
 
     def _grasped(self) -> bool:
