@@ -40,8 +40,15 @@ def _self_index(self_index: SelfIndex, m: int, n: int) -> np.ndarray:
     return idx
 
 
+PARALLEL_QUERIES = 4096
+"""Queries from which a k-d tree search runs on every core."""
+
+
 def _knn_kdtree(queries: np.ndarray, reference: np.ndarray, kk: int) -> tuple[np.ndarray, np.ndarray]:
-    dist, idx = cKDTree(reference).query(queries, k=kk)
+    # unbalanced trees build ~2x faster and give the same neighbours; big queries use every core
+    # (the rollout workers are idle while the algorithm runs)
+    tree = cKDTree(reference, balanced_tree=False, compact_nodes=False)
+    dist, idx = tree.query(queries, k=kk, workers=-1 if len(queries) >= PARALLEL_QUERIES else 1)
     return dist.reshape(len(queries), kk), idx.reshape(len(queries), kk)
 
 
