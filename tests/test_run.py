@@ -192,3 +192,31 @@ def test_cli_run_refuses_existing_dir_and_bad_toml(tmp_path):
 def test_budget_smaller_than_initial_population_is_refused(tmp_path):
     with pytest.raises(E2RError, match="smaller than the initial population"):
         run(RunConfig(budget=5, params=SMALL), tmp_path / "r", progress=False, evaluate=toy_evaluate)
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("executor", ["process", "dask"])
+def test_parallel_run_equals_serial_run(tmp_path, executor):
+    """Real physics: the same run on 2 workers ends with the same state and repertoire as serially."""
+    if executor == "dask":
+        pytest.importorskip("dask.distributed")
+    cfg = RunConfig(algo="e2r", budget=16, seed=5, params={"mu": 8, "lambda_": 4})
+    a = run(cfg, tmp_path / "serial", progress=False, executor="serial")
+    b = run(cfg, tmp_path / executor, progress=False, executor=executor, workers=2, chunk_size=1)
+    assert b["executor"]["name"] == executor and b["executor"]["workers"] == 2
+    sa, _ = load_tree(tmp_path / "serial" / "checkpoint.npz")
+    sb, _ = load_tree(tmp_path / executor / "checkpoint.npz")
+
+    def flat(d, p=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from flat(v, p + k + "/")
+            else:
+                yield p + k, np.asarray(v)
+
+    fa, fb = dict(flat(sa)), dict(flat(sb))
+    assert fa.keys() == fb.keys()
+    for k in fa:
+        assert np.array_equal(fa[k], fb[k], equal_nan=fa[k].dtype.kind == "f"), k
+    ra, rb = load_repertoire(tmp_path / "serial"), load_repertoire(tmp_path / executor)
+    assert len(ra) == len(rb) and np.array_equal(ra.genome, rb.genome)
