@@ -208,7 +208,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         c = Campaign(robots=args.robots, objects=args.objects, algos=args.algos, seeds=list(range(args.seeds)),
                      budget=args.budget, params=params, run_args=run_args)
         _check_names(c.robots, c.objects)
-        counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress)
+        try:
+            counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress)
+        except KeyboardInterrupt:
+            print(f"e2r: interrupted; finished runs are kept and the others checkpointed: run the same command "
+                  f"again to resume the campaign in {out}", file=sys.stderr)
+            return 130
         print(json.dumps({"out": str(out), **counts}), flush=True)
         if counts["failed"]:
             print(f"e2r: {counts['failed']} run(s) failed (see their stderr.log); run the same command again to resume "
