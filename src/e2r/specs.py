@@ -69,10 +69,10 @@ class SceneSpec:
     table_friction: float = 0.5
     object_xy: tuple[float, float] = (0.0, 0.1)
     """Where the object is spawned on the table (world x, y, metres)."""
-    op_space_half_xy: tuple[float, float] = (0.4, 0.4)
+    op_space_half_xy: tuple[float, float] = (0.6, 0.6)
     """Operational space for approach coverage: a box centred on ``object_xy`` with these x, y
     half-widths (metres) ..."""
-    op_space_height: float = 0.6
+    op_space_height: float = 1.0
     """... from the table top up to this height above it (metres)."""
 
     def op_space(self) -> tuple[np.ndarray, np.ndarray]:
