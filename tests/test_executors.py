@@ -141,3 +141,30 @@ def test_make_executor_defaults_and_bad_input(claw_task):
         make_executor(claw_task, "threads", 2)
     with pytest.raises(E2RError, match="--workers must be >= 1"):
         ProcessExecutor(claw_task, workers=0)
+
+
+class BrokenWorldTask(CrashingTask):
+    """A task whose world cannot be built in the worker."""
+
+    @property
+    def world(self):
+        raise RuntimeError("settling refused: the object tipped over")
+
+
+def test_world_build_failure_is_a_clear_error_not_a_crash_loop(claw_task, genomes):
+    from e2r.errors import E2RError
+
+    with ProcessExecutor(BrokenWorldTask(claw_task), workers=2) as ex:
+        with pytest.raises(E2RError, match="could not build the simulation: RuntimeError: settling refused"):
+            ex.evaluate(genomes[:2])
+
+
+def test_worker_that_died_idle_is_replaced_without_blame(claw_task, genomes, serial):
+    with ProcessExecutor(claw_task, workers=2) as ex:
+        ex.evaluate(genomes[:2])
+        victim = ex._pool[0].process
+        os.kill(victim.pid, signal.SIGKILL)
+        victim.join(5)
+        out = ex.evaluate(genomes)
+        assert ex.stats["invalid_after_crash"] == 0 and ex.stats["replaced_workers"] >= 1
+    assert_same(serial, out)

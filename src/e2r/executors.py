@@ -82,7 +82,11 @@ def _worker_main(conn, task) -> None:  # pragma: no cover - runs in the worker p
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and closes the pool
     try:
-        task.world  # build and settle once, before the first chunk
+        try:
+            task.world  # build and settle once, before the first chunk
+        except Exception as exc:  # a scene that cannot be built is the user's error, not a crash
+            conn.send(("fatal", -1, -1, f"{type(exc).__name__}: {exc}"))
+            return
         while True:
             msg = conn.recv()
             if msg is None:
@@ -143,7 +147,11 @@ class ProcessExecutor:
         remaining = n
         cid = 0
         while remaining:
-            for w in self._pool:  # hand out work to idle workers
+            for i, w in enumerate(self._pool):  # hand out work to idle workers
+                if w.chunk is None and queue and not w.process.is_alive():  # died idle: replace, blame nobody
+                    self.stats["crashes"] += 1
+                    self._pool[i] = w = self._spawn()
+                    self.stats["replaced_workers"] += 1
                 if w.chunk is None and queue:
                     chunk = queue.popleft()
                     cid += 1
@@ -162,8 +170,10 @@ class ProcessExecutor:
                     try:
                         while w.conn.poll():
                             kind, c, i, one = w.conn.recv()
-                            if c != w.cid:
+                            if c != w.cid and kind != "fatal":
                                 continue
+                            if kind == "fatal":
+                                raise E2RError(f"a worker could not build the simulation: {one}")
                             if kind == "row":
                                 _put_row(out, i, one)
                                 w.chunk.remove(i)
