@@ -336,3 +336,16 @@ def object_mesh(obj) -> tuple:
                             [-sp, cp * sr, cp * cr]])  # URDF: R = Rz(yaw) Ry(pitch) Rx(roll)
             return ((v * scale) @ rot.T + xyz) * obj.global_scaling, f
     raise AssetError(f"{path} has no .obj visual or collision mesh to measure grasp coverage on")
+
+
+SURFACE_SAMPLES = 200_000
+"""Surface samples of :func:`object_surface_points` (about 400 per 1 cm voxel of a mug)."""
+
+
+def object_surface_points(obj, n: int = SURFACE_SAMPLES, seed: int = 0) -> np.ndarray:
+    """``(n, 3)`` area-uniform, seeded samples of the object's surface (:func:`object_mesh`; object
+    frame, m): the reference surface of the grasp-coverage fraction, for runs and reports alike."""
+    from e2r.metrics import sample_mesh_surface
+
+    v, f = object_mesh(obj)
+    return sample_mesh_surface(v, f, n, seed)

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from e2r import metrics
+from e2r.assets import SURFACE_SAMPLES
 from e2r.campaign import Campaign, load_campaign, run_dir
 from e2r.errors import E2RError
 from e2r.storage import write_json
@@ -55,8 +56,6 @@ N_CHECKPOINTS = 100
 """Intervals of the common rollout grid of the curves (0..budget)."""
 N_PATHS = 250
 """Successful paths drawn per Fig. 1 panel (pooled over seeds, sampled uniformly, seeded)."""
-SURFACE_SAMPLES = 200_000
-"""Area-uniform samples of the object mesh for the GC fraction (seed 0, as run.coverage_tracker)."""
 FIG_DPI = 130
 METRIC_KEYS = ("repertoire_size", "ac", "gc", "gc_fraction")
 TEST_KEYS = ("repertoire_size", "ac", "gc")
@@ -86,11 +85,11 @@ class Geometry:
 def task_geometry(robot: str, obj: str) -> Geometry:
     """The geometry of ``robot`` + ``obj`` from :func:`e2r.task.make_task` (no simulator started).
 
-    The surface is :data:`SURFACE_SAMPLES` mesh samples (seed 0, as :func:`e2r.run.coverage_tracker`),
-    kept as the centres of the 1 cm voxels they hit (same voxels, far fewer points). A task that
+    The surface is :func:`e2r.assets.object_surface_points`, the samples the runs' own
+    :func:`e2r.run.coverage_tracker` uses, so the report's GC fraction is the logged one. A task that
     cannot be built (e.g. a YCB object without ``$E2R_ASSETS``) gives no box and a note.
     """
-    from e2r.assets import object_mesh
+    from e2r.assets import object_surface_points
     from e2r.task import make_task
 
     try:
@@ -99,10 +98,7 @@ def task_geometry(robot: str, obj: str) -> Geometry:
         return Geometry(None, None, None, f"{robot} + {obj}: {exc}; AC and the GC fraction are left out")
     lo, hi = task.robot.scene.op_space()
     try:
-        v, f = object_mesh(task.object)
-        pts = metrics.sample_mesh_surface(v, f, SURFACE_SAMPLES, 0)
-        vox = metrics.surface_voxels(pts, metrics.GC_VOXEL)
-        return Geometry(np.asarray(lo, float), np.asarray(hi, float), (vox + 0.5) * metrics.GC_VOXEL)
+        return Geometry(np.asarray(lo, float), np.asarray(hi, float), object_surface_points(task.object))
     except E2RError as exc:
         return Geometry(np.asarray(lo, float), np.asarray(hi, float), None,
                         f"{obj}: no grasp-coverage fraction ({exc})")

@@ -155,13 +155,12 @@ def _generation_metrics(algo, outcomes, info: dict, first_success: int | None, w
 def coverage_tracker(task):
     """A :class:`e2r.metrics.CoverageTracker` on the task's operational space and object surface
     (the GC fraction is left out, with a warning, when the object's mesh cannot be read)."""
-    from e2r.assets import object_mesh
-    from e2r.metrics import CoverageTracker, sample_mesh_surface
+    from e2r.assets import object_surface_points
+    from e2r.metrics import CoverageTracker
 
     lo, hi = task.robot.scene.op_space()
     try:
-        v, f = object_mesh(task.object)
-        surface = sample_mesh_surface(v, f, 200_000, 0)
+        surface = object_surface_points(task.object)
     except E2RError as exc:
         log.warning("no grasp-coverage fraction: %s", exc)
         surface = None
