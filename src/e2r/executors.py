@@ -45,11 +45,30 @@ def _put_row(out: Outcomes, i: int, one: Outcomes, j: int = 0) -> None:
         getattr(out, name)[i] = getattr(one, name)[j]
 
 
-def _chunks(idx: np.ndarray, size: int) -> list[np.ndarray]:
-    return [idx[a : a + size] for a in range(0, len(idx), size)]
+def _batch(task, genomes: np.ndarray, chunk_size: int | None, workers: int) -> tuple[np.ndarray, Outcomes, list[np.ndarray]]:
+    """Checked genomes (n, d), their empty outcome rows, and the genome indices split in chunks of
+    ``chunk_size`` (default: about 4 chunks per worker)."""
+    g = task.controller.check(genomes)
+    n = len(g)
+    size = chunk_size or max(1, math.ceil(n / (4 * workers)))
+    idx = np.arange(n)
+    return g, empty_outcomes(n, task.controller.T), [idx[a : a + size] for a in range(0, n, size)]
 
 
-class SerialExecutor:
+class _Executor:
+    """Context-manager protocol shared by the executors (``with ... as ex``: closed on exit)."""
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class SerialExecutor(_Executor):
     """Rollouts in this process (the task's own world)."""
 
     name = "serial"
@@ -61,15 +80,6 @@ class SerialExecutor:
 
     def evaluate(self, genomes: np.ndarray) -> Outcomes:
         return self.task.evaluate(genomes)
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -111,7 +121,7 @@ class _Worker:
         self.cid = -1
 
 
-class ProcessExecutor:
+class ProcessExecutor(_Executor):
     """A pool of ``workers`` persistent local processes (see the module docstring).
 
     ``chunk_size``: genomes per message (default: a batch split in about 4 chunks per worker);
@@ -136,13 +146,11 @@ class ProcessExecutor:
         return _Worker(self._ctx, self.task, self._next_id)
 
     def evaluate(self, genomes: np.ndarray) -> Outcomes:
-        g = self.task.controller.check(genomes)
-        n = len(g)
-        out = empty_outcomes(n, self.task.controller.T)
-        if n == 0:
+        g, out, chunks = _batch(self.task, genomes, self.chunk_size, self.workers)
+        if not chunks:
             return out
-        size = self.chunk_size or max(1, math.ceil(n / (4 * self.workers)))
-        queue: collections.deque[list[int]] = collections.deque(c.tolist() for c in _chunks(np.arange(n), size))
+        n = len(g)
+        queue: collections.deque[list[int]] = collections.deque(c.tolist() for c in chunks)
         crashes = collections.Counter()
         remaining = n
         cid = 0
@@ -236,12 +244,6 @@ class ProcessExecutor:
                 pass
         self._pool = []
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     def __del__(self) -> None:  # pragma: no cover - best effort
         try:
             if self._pool:
@@ -267,7 +269,7 @@ def _dask_evaluate(task, genomes: np.ndarray) -> Outcomes:  # pragma: no cover -
     return cached.evaluate(genomes)
 
 
-class DaskExecutor:
+class DaskExecutor(_Executor):
     """Rollouts on a ``dask.distributed`` cluster.
 
     ``scheduler``: address of a running scheduler (``tcp://HOST:PORT``, e.g. one started by
@@ -310,13 +312,9 @@ class DaskExecutor:
         except ImportError:  # pragma: no cover - older distributed
             from concurrent.futures import CancelledError as Cancelled
 
-        g = self.task.controller.check(genomes)
-        n = len(g)
-        out = empty_outcomes(n, self.task.controller.T)
-        if n == 0:
+        g, out, chunks = _batch(self.task, genomes, self.chunk_size, self.workers)
+        if not chunks:
             return out
-        size = self.chunk_size or max(1, math.ceil(n / (4 * self.workers)))
-        chunks = _chunks(np.arange(n), size)
         futures = {self.client.submit(_dask_evaluate, self._task, g[c], pure=False): c for c in chunks}
         lost: list[int] = []
         for fut in as_completed(list(futures)):
@@ -352,12 +350,6 @@ class DaskExecutor:
         finally:
             if self._cluster is not None:
                 self._cluster.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def make_executor(task, executor: str | None = None, workers: int = 1, scheduler: str | None = None,
