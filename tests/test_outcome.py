@@ -1,8 +1,9 @@
 """Outcome arrays and the eligibility convention (pure numpy)."""
 
 import numpy as np
+import pytest
 
-from e2r.outcome import DESCRIPTORS, ELIGIBILITY, Outcomes, apply_eligibility, canonical_quaternion, eligibility, empty_outcomes
+from e2r.outcome import DESCRIPTORS, ELIGIBILITY, ELIGIBILITY_CONVENTIONS, Outcomes, apply_eligibility, canonical_quaternion, eligibility, empty_outcomes
 
 
 def test_canonical_quaternion_identifies_q_and_minus_q():
@@ -17,17 +18,38 @@ def test_canonical_quaternion_identifies_q_and_minus_q():
     np.testing.assert_allclose(canonical_quaternion([-0.6, 0.8, 0.0, 0.0]), [0.6, -0.8, 0.0, 0.0])
 
 
-def test_eligibility_follows_nsmbs_convention():
+def test_eligibility_follows_the_authors_e2r_code_by_default():
+    # rows: invalid; valid untouched; touching failure; success
     valid = np.array([False, True, True, True])
     touched = np.array([True, False, True, True])
     success = np.array([True, False, False, True])
     el = eligibility(valid, touched, success)
     assert set(el) == set(DESCRIPTORS) == set(ELIGIBILITY)
+    assert ELIGIBILITY is ELIGIBILITY_CONVENTIONS["qd_grasp"]
     np.testing.assert_array_equal(el["b1"], [False, True, True, True])
-    np.testing.assert_array_equal(el["b4"], [False, False, True, True])
-    np.testing.assert_array_equal(el["b5"], el["b4"])
+    np.testing.assert_array_equal(el["b2"], [False, False, True, True])
+    np.testing.assert_array_equal(el["b3"], [False, False, False, True])
+    np.testing.assert_array_equal(el["b4"], [False, True, True, True])
+    np.testing.assert_array_equal(el["b5"], [False, False, True, True])
+    for name, mask in eligibility(valid, touched, success, "qd_grasp").items():
+        np.testing.assert_array_equal(mask, el[name])
+
+
+def test_morel_convention_is_the_option_and_a_subset_of_the_stored_one():
+    valid = np.array([False, True, True, True])
+    touched = np.array([True, False, True, True])
+    success = np.array([True, False, False, True])
+    el = eligibility(valid, touched, success, "morel")
+    np.testing.assert_array_equal(el["b1"], [False, True, True, True])
     np.testing.assert_array_equal(el["b2"], [False, False, False, True])
-    np.testing.assert_array_equal(el["b3"], el["b2"])
+    np.testing.assert_array_equal(el["b3"], [False, False, False, True])
+    np.testing.assert_array_equal(el["b4"], [False, False, True, True])
+    np.testing.assert_array_equal(el["b5"], [False, False, True, True])
+    default = eligibility(valid, touched, success)
+    for name in DESCRIPTORS:  # stored rows (default convention) hold every value Morel's needs
+        assert not (el[name] & ~default[name]).any()
+    with pytest.raises(ValueError, match="unknown eligibility convention 'nsmbs'"):
+        eligibility(valid, touched, success, "nsmbs")
 
 
 def test_apply_eligibility_blanks_ineligible_rows_and_rows_round_trip():
@@ -38,10 +60,12 @@ def test_apply_eligibility_blanks_ineligible_rows_and_rows_round_trip():
     out.touched[:] = [True, False, False]
     out.success[:] = [True, False, False]
     apply_eligibility(out)
-    assert not np.isnan(out.b2[0]).any() and np.isnan(out.b2[1:]).all()
+    assert not np.isnan(out.b3[0]).any() and np.isnan(out.b3[1:]).all()
+    assert not np.isnan(out.b4[:2]).any() and np.isnan(out.b4[2]).all()
     assert not np.isnan(out.b1[:2]).any() and np.isnan(out.b1[2]).all()
     both = Outcomes.concatenate([out[0], out[1:]])
     np.testing.assert_array_equal(both.b1, out.b1)
     assert len(both) == 3
     row = out.row(1)
-    assert row["b2"] is None and row["b1"] == [3.0, 4.0, 5.0] and row["t_touch"] is None
+    assert row["b2"] is None and row["b1"] == [3.0, 4.0, 5.0] and row["b4"] == [3.0, 4.0, 5.0]
+    assert row["t_touch"] is None

@@ -59,6 +59,7 @@ def test_run_writes_documented_outputs(tmp_path):
     assert set(lines[-1]["eligible"]) == {"b1", "b2", "b3", "b4", "b5"}
     conf = json.loads((d / "config.json").read_text())
     assert conf["run"]["params"]["mu"] == 12 and conf["run"]["params"]["k"] == 15  # resolved defaults
+    assert conf["run"]["params"]["eligibility"] == "qd_grasp"  # the authors' E2R code's convention
 
 
 @pytest.mark.parametrize("algo", ["random", "ns", "nsmbs", "e2r"])
@@ -187,6 +188,17 @@ def test_cli_run_refuses_existing_dir_and_bad_toml(tmp_path):
     assert res.returncode == 0, res.stderr
     conf = json.loads((tmp_path / "c" / "config.json").read_text())["run"]
     assert conf["algo"] == "random" and conf["params"]["mu"] == 6 and conf["budget"] == 12
+    # the eligibility convention is a [params] key, recorded in config.json; a bad one is one line
+    (tmp_path / "m.toml").write_text('algo = "nsmbs"\nbudget = 6\n[params]\nmu = 6\nlambda_ = 3\n'
+                                     'eligibility = "morel"\n')
+    res = subprocess.run(_cli("run", "--config", str(tmp_path / "m.toml"), "--out", str(tmp_path / "m"),
+                              "--no-progress"), capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "m" / "config.json").read_text())["run"]["params"]["eligibility"] == "morel"
+    res = subprocess.run(_cli("run", "--config", str(tmp_path / "m.toml"), "--out", str(tmp_path / "m2"),
+                              "--set", "eligibility=nsmbs"), capture_output=True, text=True)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "unknown eligibility convention 'nsmbs'; choose one of 'qd_grasp', 'morel'" in res.stderr
 
 
 def test_budget_smaller_than_initial_population_is_refused(tmp_path):

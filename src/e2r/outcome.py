@@ -3,18 +3,36 @@
 Descriptors (world frame, metres; quaternions (x, y, z, w) with the sign fixed by
 :func:`canonical_quaternion`):
 
-==== ============================================ =========  ==================================
-name content                                      shape      eligible when (see ``ELIGIBILITY``)
-==== ============================================ =========  ==================================
-b1   object position (centre of mass) at T         (n, 3)     every valid rollout
-b2   end-effector position at t_touch              (n, 3)     success
-b3   end-effector orientation at t_touch           (n, 4)     success
-b4   end-effector position at T/2                  (n, 3)     touched
-b5   end-effector orientation at T/2               (n, 4)     touched
-==== ============================================ =========  ==================================
+==== ======================================= ======  ==================  ====================
+name content                                 shape   eligible when:      ``"morel"`` (option)
+                                                     ``"qd_grasp"``
+                                                     (default)
+==== ======================================= ======  ==================  ====================
+b1   object position (centre of mass) at T   (n, 3)  every valid rollout every valid rollout
+b2   end-effector position at t_touch        (n, 3)  touched             success
+b3   end-effector orientation at t_touch     (n, 4)  success             success
+b4   end-effector position at T/2            (n, 3)  every valid rollout touched
+b5   end-effector orientation at T/2         (n, 4)  touched             touched
+==== ======================================= ======  ==================  ====================
 
-Ineligible descriptor rows are NaN. The eligibility convention is NSMBS's and lives in
-:data:`ELIGIBILITY` only, so that it can be changed in one place.
+"Touched" and "success" imply "valid"; an invalid rollout has no eligible descriptor.
+
+Sources of the two conventions (:data:`ELIGIBILITY_CONVENTIONS`):
+
+* ``"qd_grasp"`` (default), the authors' E2R code: Johann-Huber/qd_grasp,
+  ``algorithms/evaluate.py``, ``evaluate_grasp_ind`` and ``build_behavior_vector`` with
+  ``bd_flg='all_bd'``: the end-effector position at mid-episode is kept on every valid rollout, the
+  position at first touch whenever the object was touched, the orientation at first touch only for
+  successes (it is reset to None otherwise), and the mid-episode orientation only when the object
+  was touched. Its ``'nsmbs'`` descriptor set is the same without b4 (our NSMBS uses b1, b2, b3, b5).
+* ``"morel"``: Morel et al.'s original NSMBS code (grab-babling, ``applynoveltygrasping.py``,
+  ``pos_div_pos_grip``): the end-effector position and orientation at first touch only for
+  successes, the mid-episode orientation when touched. That code has no b4; this convention gives
+  it b5's condition. Kept for ablations; it was the package's only convention before issue 10.
+
+Rollouts store the default (``"qd_grasp"``) convention: ineligible rows are NaN (see
+:func:`apply_eligibility`). Every other convention is a subset of it, so an algorithm built with
+``eligibility="morel"`` masks the stored descriptors further (:func:`eligibility`).
 """
 
 from __future__ import annotations
@@ -26,8 +44,31 @@ import numpy as np
 DESCRIPTORS: dict[str, int] = {"b1": 3, "b2": 3, "b3": 4, "b4": 3, "b5": 4}
 """Descriptor name -> dimension."""
 
-ELIGIBILITY: dict[str, str] = {"b1": "valid", "b2": "success", "b3": "success", "b4": "touched", "b5": "touched"}
-"""Descriptor name -> the outcome flag that makes it defined (NSMBS convention)."""
+ELIGIBILITY_CONVENTIONS: dict[str, dict[str, str]] = {
+    # authors' E2R code (Johann-Huber/qd_grasp, algorithms/evaluate.py, bd_flg='all_bd')
+    "qd_grasp": {"b1": "valid", "b2": "touched", "b3": "success", "b4": "valid", "b5": "touched"},
+    # Morel et al.'s NSMBS code (grab-babling, applynoveltygrasping.py)
+    "morel": {"b1": "valid", "b2": "success", "b3": "success", "b4": "touched", "b5": "touched"},
+}
+"""Convention name -> (descriptor name -> the outcome flag that makes it defined)."""
+
+DEFAULT_ELIGIBILITY = "qd_grasp"
+"""The convention rollouts are stored with, and the algorithms' default."""
+
+ELIGIBILITY: dict[str, str] = ELIGIBILITY_CONVENTIONS[DEFAULT_ELIGIBILITY]
+"""Descriptor name -> the outcome flag that makes it defined (the default convention)."""
+
+_IMPLIED = {"valid": {"valid", "touched", "success"}, "touched": {"touched", "success"}, "success": {"success"}}
+for _name, _table in ELIGIBILITY_CONVENTIONS.items():  # stored rows must hold every convention's values
+    assert all(_table[b] in _IMPLIED[ELIGIBILITY[b]] for b in DESCRIPTORS), f"{_name} is not a subset of the default"
+
+
+def check_eligibility(convention: str) -> str:
+    """``convention`` if it names one of :data:`ELIGIBILITY_CONVENTIONS`, else ValueError."""
+    if convention not in ELIGIBILITY_CONVENTIONS:
+        raise ValueError(f"unknown eligibility convention {convention!r}; choose one of "
+                         f"{', '.join(repr(c) for c in ELIGIBILITY_CONVENTIONS)}")
+    return convention
 
 
 def canonical_quaternion(q: np.ndarray) -> np.ndarray:
@@ -74,8 +115,12 @@ class Outcomes:
 
     @property
     def eligible(self) -> dict[str, np.ndarray]:
-        """Descriptor name -> (n,) bool mask of the rollouts where it is defined."""
+        """Descriptor name -> (n,) bool mask of the rollouts where it is defined (default convention)."""
         return eligibility(self.valid, self.touched, self.success)
+
+    def eligible_under(self, convention: str = DEFAULT_ELIGIBILITY) -> dict[str, np.ndarray]:
+        """Descriptor name -> (n,) bool mask under ``convention`` (a key of :data:`ELIGIBILITY_CONVENTIONS`)."""
+        return eligibility(self.valid, self.touched, self.success, convention)
 
     def descriptors(self) -> dict[str, np.ndarray]:
         return {name: getattr(self, name) for name in DESCRIPTORS}
@@ -104,15 +149,18 @@ class Outcomes:
         return out
 
 
-def eligibility(valid: np.ndarray, touched: np.ndarray, success: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-descriptor eligibility masks from the outcome flags, following :data:`ELIGIBILITY`."""
+def eligibility(valid: np.ndarray, touched: np.ndarray, success: np.ndarray,
+                convention: str = DEFAULT_ELIGIBILITY) -> dict[str, np.ndarray]:
+    """Per-descriptor (n,) eligibility masks from the (n,) outcome flags, following
+    ``ELIGIBILITY_CONVENTIONS[convention]`` (default :data:`ELIGIBILITY`)."""
+    table = ELIGIBILITY_CONVENTIONS[check_eligibility(convention)]
     valid = np.asarray(valid, dtype=bool)
     flags = {
         "valid": valid,
         "touched": valid & np.asarray(touched, dtype=bool),
         "success": valid & np.asarray(success, dtype=bool),
     }
-    return {name: flags[flag] for name, flag in ELIGIBILITY.items()}
+    return {name: flags[flag] for name, flag in table.items()}
 
 
 def empty_outcomes(n: int, episode_steps: int) -> Outcomes:
@@ -139,7 +187,8 @@ def empty_outcomes(n: int, episode_steps: int) -> Outcomes:
 
 
 def apply_eligibility(out: Outcomes) -> Outcomes:
-    """Set every ineligible descriptor row to NaN (in place) and return ``out``."""
+    """Set every descriptor row ineligible under the default convention to NaN (in place) and
+    return ``out`` (rollouts are stored this way; see the module docstring)."""
     for name, mask in out.eligible.items():
         getattr(out, name)[~mask] = np.nan
     return out

@@ -130,7 +130,7 @@ class _Signals:
 
 
 def _generation_metrics(algo, outcomes, info: dict, first_success: int | None, wall: float) -> dict:
-    elig = outcomes.eligible
+    elig = outcomes.eligible_under(getattr(algo, "eligibility", "qd_grasp"))  # Random has no convention
     nov_stats = {}
     for name, v in (info.get("novelty") or {}).items():
         v = np.asarray(v, float)

@@ -277,8 +277,33 @@ def test_ns_descriptor_concatenates_with_zeros():
     bd = NS(DIM, seed=0).descriptors(out)["ns"]
     assert bd.shape == (3, 17)  # 3 + 3 + 4 + 3 + 4
     np.testing.assert_array_equal(bd[0], np.concatenate([out.b1[0], out.b2[0], out.b3[0], out.b4[0], out.b5[0]]))
-    np.testing.assert_array_equal(bd[1], np.concatenate([out.b1[1], np.zeros(14)]))
+    # untouched: b1 and b4 (authors' E2R code), the rest 0
+    np.testing.assert_array_equal(bd[1], np.concatenate([out.b1[1], np.zeros(7), out.b4[1], np.zeros(4)]))
     assert np.isnan(bd[2]).all()
+    bd_morel = NS(DIM, seed=0, eligibility="morel").descriptors(out)["ns"]  # Morel's: b1 only
+    np.testing.assert_array_equal(bd_morel[0], bd[0])
+    np.testing.assert_array_equal(bd_morel[1], np.concatenate([out.b1[1], np.zeros(14)]))
+
+
+@pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
+def test_eligibility_convention_is_a_recorded_hyper_parameter(cls):
+    x = np.array([[0.0, 0.0, 0.5] + [0.1] * 7, [0.0, 0.2, -0.5] + [0.3] * 7, [0.0, 0.9, 0.5] + [0.1] * 7])
+    out = toy_outcomes(x)  # success, touching failure, valid-not-touched
+    assert cls(DIM, seed=0).config["eligibility"] == "qd_grasp"
+    assert cls(DIM, seed=0, eligibility="morel").config["eligibility"] == "morel"
+    if cls is not NS:
+        new = cls(DIM, seed=0).descriptors(out)
+        old = cls(DIM, seed=0, eligibility="morel").descriptors(out)
+        assert not np.isnan(new["b2"][1]).any() and np.isnan(old["b2"][1]).all()  # b2: touched vs success
+        assert np.isnan(new["b3"][1]).all() and np.isnan(old["b3"][1]).all()
+        if "b4" in new:
+            assert not np.isnan(new["b4"][2]).any() and np.isnan(old["b4"][2]).all()  # b4: valid vs touched
+    assert "b4" not in NSMBS.descriptor_names  # the authors' 'nsmbs' set has no b4
+    with pytest.raises(ValueError, match="unknown eligibility convention"):
+        cls(DIM, seed=0, eligibility="all")
+    state = cls(DIM, seed=0, eligibility="morel").state_dict()
+    with pytest.raises(ValueError, match="another config"):
+        cls(DIM, seed=0).load_state_dict(state)
 
 
 @pytest.mark.parametrize("archive_mode", ["random", "novelty"])

@@ -47,8 +47,12 @@ def test_never_touching_genome_leaves_object_unmoved(claw_task, claw_genomes):
     assert out.valid[0] and not out.touched[0] and not out.success[0]
     assert out.t_touch[0] == -1
     np.testing.assert_allclose(out.b1[0], claw_task.world.info.rest_position, atol=1e-3)
-    for name in ("b2", "b3", "b4", "b5"):
-        assert np.isnan(getattr(out, name)[0]).all() and not out.eligible[name][0]
+    # eligibility of the authors' E2R code (default): b1 and b4 only
+    assert [n for n, m in out.eligible.items() if m[0]] == ["b1", "b4"]
+    assert not np.isnan(out.b4[0]).any()
+    for name in ("b2", "b3", "b5"):
+        assert np.isnan(getattr(out, name)[0]).all()
+    assert [n for n, m in out.eligible_under("morel").items() if m[0]] == ["b1"]
     assert np.isnan(out.contact_point[0]).all()
     assert not np.isnan(out.ee_path[0]).any()  # never touched: the whole path is kept
 
@@ -58,8 +62,13 @@ def test_pushing_genome_touches_without_success(claw_task, claw_genomes):
     assert out.valid[0] and out.touched[0] and not out.success[0]
     assert out.t_touch[0] == claw_genomes["push_t_touch"][0]
     assert np.linalg.norm(out.b1[0] - np.array(claw_task.world.info.rest_position)) > 0.01
-    assert out.eligible["b4"][0] and not out.eligible["b2"][0]
-    assert np.isnan(out.b2[0]).all() and not np.isnan(out.b4[0]).any()
+    # default (authors' E2R code): b1, b2, b4, b5; b3 (orientation at touch) only for successes
+    assert [n for n, m in out.eligible.items() if m[0]] == ["b1", "b2", "b4", "b5"]
+    assert np.isnan(out.b3[0]).all()
+    for name in ("b1", "b2", "b4", "b5"):
+        assert not np.isnan(getattr(out, name)[0]).any()
+    np.testing.assert_allclose(out.ee_path[0, out.t_touch[0]], out.b2[0], atol=1e-6)  # b2 = pose at t_touch
+    assert [n for n, m in out.eligible_under("morel").items() if m[0]] == ["b1", "b4", "b5"]
 
 
 def test_stored_grasps_succeed(claw_task, claw_genomes):
@@ -69,8 +78,9 @@ def test_stored_grasps_succeed(claw_task, claw_genomes):
     np.testing.assert_array_equal(out.t_touch, claw_genomes["success_t_touch"])
     assert (out.lift >= claw_task.robot.success.lift_height).all()
     assert (out.t_touch <= out.t_close + claw_task.controller.C + claw_task.controller.T).all()
-    for name in ("b1", "b2", "b3", "b4", "b5"):
-        assert out.eligible[name].all() and not np.isnan(getattr(out, name)).any()
+    for convention in ("qd_grasp", "morel"):  # a success has all five under both conventions
+        for name in ("b1", "b2", "b3", "b4", "b5"):
+            assert out.eligible_under(convention)[name].all() and not np.isnan(getattr(out, name)).any()
     np.testing.assert_allclose(np.linalg.norm(out.b3, axis=1), 1.0)
     assert (out.b3[:, 3] >= 0).all() and (out.b5[:, 3] >= 0).all()
     # path: defined up to and including t_touch, NaN afterwards; b2 is its last point

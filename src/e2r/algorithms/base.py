@@ -26,7 +26,7 @@ from e2r.core.archive import ArrayStore, SuccessArchive
 from e2r.core.novelty import eligible_rows, multi_novelty
 from e2r.core.operators import gaussian_mutation, uniform_genomes
 from e2r.core.selection import multi_bc_select, refill, sample_indices
-from e2r.outcome import DESCRIPTORS, Outcomes
+from e2r.outcome import DEFAULT_ELIGIBILITY, DESCRIPTORS, Outcomes, check_eligibility
 
 logger = logging.getLogger(__name__)
 
@@ -321,7 +321,9 @@ class NoveltyAlgorithm(Algorithm):
     by :meth:`_select`.
 
     Args (besides :class:`Algorithm`'s): ``k`` nearest neighbours; ``n_a`` archive additions per
-    generation; ``knn_backend`` "auto" | "kdtree" | "brute" (see :func:`e2r.core.novelty.novelty`).
+    generation; ``knn_backend`` "auto" | "kdtree" | "brute" (see :func:`e2r.core.novelty.novelty`);
+    ``eligibility`` "qd_grasp" (default, the authors' E2R code) | "morel" (Morel et al.'s NSMBS
+    code): when each descriptor is defined (see :mod:`e2r.outcome`).
     Invalid rollouts have no eligible descriptor: they are neither scored, archived, nor selected
     (except by the refill fallback of :func:`e2r.core.selection.refill`).
     An individual with no other eligible point on a descriptor has novelty ``inf`` there.
@@ -337,17 +339,20 @@ class NoveltyAlgorithm(Algorithm):
         k: int = 15,
         n_a: int = 10,
         knn_backend: str = "auto",
+        eligibility: str = DEFAULT_ELIGIBILITY,
         **kwargs: Any,
     ) -> None:
         super().__init__(genome_dim, seed=seed, **kwargs)
         if int(k) < 1 or int(n_a) < 0 or knn_backend not in ("auto", "kdtree", "brute"):
             raise ValueError(f"need k >= 1, n_a >= 0, knn_backend auto|kdtree|brute; got {k}, {n_a}, {knn_backend!r}")
         self.k, self.n_a, self.knn_backend = int(k), int(n_a), knn_backend
+        self.eligibility = check_eligibility(eligibility)
         self._archive = ArrayStore()
 
     @property
     def config(self) -> dict[str, Any]:
-        return {**super().config, "k": self.k, "n_a": self.n_a, "knn_backend": self.knn_backend}
+        return {**super().config, "k": self.k, "n_a": self.n_a, "knn_backend": self.knn_backend,
+                "eligibility": self.eligibility}
 
     @property
     def archive(self) -> dict[str, np.ndarray]:
@@ -356,8 +361,8 @@ class NoveltyAlgorithm(Algorithm):
 
     def descriptors(self, outcomes: Outcomes) -> dict[str, np.ndarray]:
         """Descriptor name -> (n, D) float64, NaN rows where ineligible (default: ``descriptor_names``
-        taken from ``outcomes`` with its eligibility masks)."""
-        eligible = outcomes.eligible
+        taken from ``outcomes``, masked by the :attr:`eligibility` convention)."""
+        eligible = outcomes.eligible_under(self.eligibility)
         out = {}
         for name in self.descriptor_names:
             b = np.array(getattr(outcomes, name), np.float64)

@@ -12,6 +12,7 @@ from e2r.algorithms.base import OP_EXPLORE, OP_GAUSSIAN, OP_REFINE, NoveltyAlgor
 from e2r.core.novelty import multi_novelty
 from e2r.core.operators import explore_refine_sigmas, gaussian_mutation
 from e2r.core.selection import most_novel
+from e2r.outcome import DEFAULT_ELIGIBILITY
 
 logger = logging.getLogger(__name__)
 
@@ -42,7 +43,8 @@ class E2R(NoveltyAlgorithm):
        ``p_e``, the explore mutation (``sigma_explore`` on way-point 1, ``sigma_tiny`` on
        way-points 2, 3 and the closure gene), otherwise (``p_r = 1 - p_e``) the refine mutation
        (``sigma_small`` on way-point 1, ``sigma_refine`` elsewhere).
-    4. Successes go to ``a_s``; novelty (b1..b5, eligible rows only) of population + offspring
+    4. Successes go to ``a_s``; novelty (b1..b5, eligible rows only; ``eligibility`` names the
+       convention, by default the authors' E2R code's, see :mod:`e2r.outcome`) of population + offspring
        against population + offspring + archive; ``n_a`` random offspring archived; multiBCSel over
        b1..b5 picks ``mu`` survivors.
 
@@ -85,8 +87,10 @@ class E2R(NoveltyAlgorithm):
         n_arm: int | None = None,
         indpb: float = 1.0,
         knn_backend: str = "auto",
+        eligibility: str = DEFAULT_ELIGIBILITY,
     ) -> None:
-        base = dict(mu=mu, lambda_=lambda_, k=k, n_a=n_a, sigma=sigma, indpb=indpb, knn_backend=knn_backend)
+        base = dict(mu=mu, lambda_=lambda_, k=k, n_a=n_a, sigma=sigma, indpb=indpb, knn_backend=knn_backend,
+                    eligibility=eligibility)
         super().__init__(genome_dim, seed=seed, **base)
         if not (0.0 <= p_e <= 1.0 and abs(p_e + p_r - 1.0) < 1e-9):
             raise ValueError(f"need 0 <= p_e <= 1 and p_e + p_r == 1, got p_e={p_e}, p_r={p_r}")

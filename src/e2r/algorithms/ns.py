@@ -1,4 +1,4 @@
-"""Plain Novelty Search on one descriptor: b1..b5 concatenated (16 dims), ineligible parts = 0."""
+"""Plain Novelty Search on one descriptor: b1..b5 concatenated (17 dims), ineligible parts = 0."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ NS_DESCRIPTOR = "ns"
 class NS(NoveltyAlgorithm):
     """Novelty Search (paper's NS baseline; GB ``ns_nov``).
 
-    * Descriptor ``"ns"`` (n, 16) = concatenation of b1, b2, b3, b4, b5, each ineligible block set
+    * Descriptor ``"ns"`` (n, 17) = concatenation of b1, b2, b3, b4, b5, each ineligible block set
       to 0 (paper convention); invalid rollouts get a NaN row and take no part (not scored, archived
       or selected unless the population has to be refilled).
     * Novelty of population + offspring against population + offspring + archive (k nearest).
@@ -28,7 +28,7 @@ class NS(NoveltyAlgorithm):
       are valid). Parents: uniform without replacement.
 
     Constructor: ``NS(genome_dim, *, seed, mu=100, lambda_=50, k=15, n_a=10, sigma=0.1,
-    indpb=1.0, knn_backend="auto", archive_mode="random")``.
+    indpb=1.0, knn_backend="auto", eligibility="qd_grasp", archive_mode="random")``.
     """
 
     name: ClassVar[str] = "ns"
@@ -47,7 +47,7 @@ class NS(NoveltyAlgorithm):
         return {**super().config, "archive_mode": self.archive_mode}
 
     def descriptors(self, outcomes: Outcomes) -> dict[str, np.ndarray]:
-        eligible = outcomes.eligible
+        eligible = outcomes.eligible_under(self.eligibility)
         parts = []
         for name in DESCRIPTORS:
             b = np.array(getattr(outcomes, name), np.float64)

@@ -16,7 +16,7 @@ class NSMBS(NoveltyAlgorithm):
     survivors by :func:`e2r.core.selection.multi_bc_select`, refilled to ``mu`` with copies.
 
     Constructor: ``NSMBS(genome_dim, *, seed, mu=100, lambda_=50, k=15, n_a=10, sigma=0.1,
-    indpb=1.0, knn_backend="auto")``.
+    indpb=1.0, knn_backend="auto", eligibility="qd_grasp")``.
     """
 
     name: ClassVar[str] = "nsmbs"
