@@ -281,6 +281,15 @@ def test_wilson_interval_known_values(k, n, lo, hi):
     assert a == pytest.approx(lo, abs=1e-5) and b == pytest.approx(hi, abs=1e-5)
 
 
+@pytest.mark.parametrize("k, n, lo, hi", [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605),
+                                          (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718)])
+def test_wilson_interval_matches_newcombe_1998(k, n, lo, hi):
+    """Newcombe (1998), Statistics in Medicine 17:857-872, Table I, method 3 (score interval
+    without continuity correction), printed to 4 decimals."""
+    a, b = M.wilson_interval(k, n)
+    assert round(a, 4) == lo and round(b, 4) == hi
+
+
 def test_wilson_interval_bad_input():
     with pytest.raises(E2RError):
         M.wilson_interval(6, 5)
@@ -301,14 +310,54 @@ def test_mean_ci_student_t():
         M.mean_ci([])
 
 
-def test_mann_whitney():
+def test_mann_whitney_known_answers_with_ties():
+    # 5 successful runs against 0 of 5: the one most extreme of C(10, 5) = 252 assignments, two-sided
+    assert M.mann_whitney([1] * 5, [0] * 5) == pytest.approx(2 / 252)
+    assert round(M.mann_whitney([1] * 5, [0] * 5), 4) == 0.0079
+    assert M.mann_whitney([0] * 5, [1] * 5) == pytest.approx(2 / 252)
+    # 1 of 5 against 0 of 5: the lone 1 is in the first sample in half the assignments -> 2 * 0.5
+    assert M.mann_whitney([1, 0, 0, 0, 0], [0] * 5) == 1.0
+    # 3 of 5 against 0 of 5: P(all three 1s land in sample a) = C(5, 3) / C(10, 3) = 10 / 120
+    assert M.mann_whitney([1, 1, 1, 0, 0], [0] * 5) == pytest.approx(2 * 10 / 120)
+    # no ties, 3 vs 3 fully separated: 2 / C(6, 3)
+    assert M.mann_whitney([4, 5, 6], [1, 2, 3]) == pytest.approx(0.1)
     assert M.mann_whitney([1, 1, 1], [1, 1]) == 1.0
-    assert M.mann_whitney(range(10), range(10, 20)) < 1e-3
-    assert M.mann_whitney([1, 2, 3, 4], [1, 2, 3, 4]) == pytest.approx(1.0)
-    p = M.mann_whitney([0, 0, 0, 1], [0, 0, 0, 0])
-    assert 0.0 < p <= 1.0
+    assert M.mann_whitney([1, 2, 3, 4], [1, 2, 3, 4]) == 1.0
+    assert M.mann_whitney(range(10), range(10, 20)) == pytest.approx(2 / math.comb(20, 10))
     with pytest.raises(E2RError):
         M.mann_whitney([], [1])
+    with pytest.raises(E2RError, match="NaN"):
+        M.mann_whitney([1.0, math.nan], [1.0])
+
+
+def test_mann_whitney_equals_scipy_permutation_test_and_brute_force():
+    """The exact p equals scipy.stats.permutation_test over every permutation and a brute-force
+    enumeration of all C(n1 + n2, n1) splits, on tied samples (independent implementations)."""
+    import itertools
+
+    from scipy.stats import mannwhitneyu, permutation_test
+
+    rng = np.random.default_rng(7)
+    for n1, n2, levels in ((5, 5, 2), (4, 6, 3), (6, 3, 4), (5, 7, 10)):
+        a, b = rng.integers(0, levels, n1).astype(float), rng.integers(0, levels, n2).astype(float)
+        if np.all(np.concatenate([a, b]) == a[0]):
+            continue
+        res = permutation_test((a, b), lambda x, y: mannwhitneyu(x, y, method="asymptotic").statistic,
+                               permutation_type="independent", n_resamples=np.inf, alternative="two-sided")
+        pooled = np.concatenate([a, b])
+        u = [mannwhitneyu(pooled[list(idx)], np.delete(pooled, list(idx)), method="asymptotic").statistic
+             for idx in itertools.combinations(range(n1 + n2), n1)]
+        u_obs = mannwhitneyu(a, b, method="asymptotic").statistic
+        brute = min(1.0, 2 * min(np.mean(np.array(u) >= u_obs - 1e-9), np.mean(np.array(u) <= u_obs + 1e-9)))
+        p = M.mann_whitney(a, b)
+        assert p == pytest.approx(res.pvalue, rel=1e-12) and p == pytest.approx(brute, rel=1e-12)
+
+
+def test_mann_whitney_large_samples_fall_back_to_the_normal_approximation():
+    from scipy.stats import mannwhitneyu
+
+    a, b = np.arange(60) % 7, np.arange(60) % 5
+    assert M.mann_whitney(a, b) == mannwhitneyu(a, b, method="asymptotic").pvalue
 
 
 def test_coverage_tracker_accumulates_like_the_batch_metrics():

@@ -124,6 +124,9 @@ def test_files_written(campaign_dir):
             assert f"]({p.name})" in md
     assert "Budget 100 rollouts per run" in md and "`mu=20`" in md and "How to read" in md
     assert "Missing runs" not in md
+    # every E2R seed beats every random seed: p and min. p print as the same number
+    assert "| 0.1 (E2R higher) | 0.1 (E2R higher) | 0.1 (E2R higher) | 3 / 3 | 0.1 |" in md
+    assert "2 / C(n1 + n2, n1) is the smallest p" in md
 
 
 def test_per_run_numbers(campaign_dir):
@@ -182,6 +185,12 @@ def test_significance(campaign_dir):
         assert row[key]["higher"] == "e2r"
         assert row[key]["p"] == pytest.approx(0.1)
     assert row["min_p"] == pytest.approx(0.1)
+    assert all(row[key]["p"] >= row["min_p"] - 1e-12 for key in ("repertoire_size", "ac", "gc"))
+    assert report.min_p_value(5, 5) == pytest.approx(0.0079, abs=5e-5)
+    from e2r.metrics import mann_whitney
+
+    assert mann_whitney([1] * 5, [0] * 5) == pytest.approx(report.min_p_value(5, 5))  # the sentence holds
+    assert mann_whitney([2, 2, 3], [1, 1, 1, 1]) == pytest.approx(report.min_p_value(3, 4))
     c = Campaign(robots=[ROBOT], objects=[OBJ], algos=["random"], seeds=[0], budget=BUDGET)
     assert report.significance(doc["runs"], c) == []
 

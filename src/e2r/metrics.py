@@ -600,19 +600,56 @@ def mean_ci(values: Iterable[float], confidence: float = 0.95) -> tuple[float, f
     return m, m - h, m + h
 
 
+def _rank_sum_counts(doubled_ranks: np.ndarray, n1: int) -> np.ndarray:
+    """``counts[s]``: number of size-``n1`` subsets of the pooled sample whose doubled mid-rank sum
+    is ``s`` (exact null distribution of the rank sum under random assignment, ties included).
+    Dynamic programming over the pooled values, float64 counts (exact up to 2**53)."""
+    total = int(doubled_ranks.sum())
+    dp = np.zeros((n1 + 1, total + 1))
+    dp[0, 0] = 1.0
+    for i, r in enumerate(doubled_ranks.astype(np.int64)):
+        for j in range(min(i + 1, n1), 0, -1):  # descending j: each value is used at most once
+            dp[j, r:] += dp[j - 1, : total + 1 - r]
+    return dp[n1]
+
+
+MANN_WHITNEY_EXACT_MAX = 100
+"""Largest pooled sample size for which :func:`mann_whitney` computes the exact distribution."""
+
+
 def mann_whitney(a: Iterable[float], b: Iterable[float]) -> float:
-    """Two-sided Mann-Whitney U p-value of samples ``a`` and ``b`` (1.0 when all values are equal)."""
-    from scipy.stats import mannwhitneyu
+    """Two-sided Mann-Whitney U p-value of samples ``a`` and ``b``, exact with ties.
+
+    The null distribution is that of the statistic (the sum of ``a``'s mid-ranks, equivalently U)
+    over all ``C(n1 + n2, n1)`` equally likely assignments of the pooled values to the two samples,
+    ties kept as they are (the permutation test of ``scipy.stats.permutation_test`` with every
+    permutation, computed by dynamic programming instead of enumeration). The p-value is
+    ``min(1, 2 min(P(U >= u), P(U <= u)))``, as in scipy's exact method without ties, so that 5
+    values of 1 against 5 of 0 give 2 / 252 = 0.0079 and 1 of 5 against 0 of 5 gives 1.0 (scipy's
+    default normal approximation gives 0.004 and 0.42 there). 1.0 when all values are equal.
+    Pooled samples larger than :data:`MANN_WHITNEY_EXACT_MAX` use scipy's tie-corrected normal
+    approximation.
+    """
+    from scipy.stats import mannwhitneyu, rankdata
 
     a = np.asarray(list(a) if not isinstance(a, np.ndarray) else a, dtype=np.float64).reshape(-1)
     b = np.asarray(list(b) if not isinstance(b, np.ndarray) else b, dtype=np.float64).reshape(-1)
     if len(a) == 0 or len(b) == 0:
         raise MetricsError("mann_whitney needs two non-empty samples")
     both = np.concatenate([a, b])
+    if np.isnan(both).any():
+        raise MetricsError("mann_whitney got NaN values; drop them first")
     if np.all(both == both[0]):
         return 1.0
-    p = float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
-    return 1.0 if math.isnan(p) else p
+    if len(both) > MANN_WHITNEY_EXACT_MAX:
+        return float(mannwhitneyu(a, b, alternative="two-sided", method="asymptotic").pvalue)
+    doubled = np.rint(2.0 * rankdata(both)).astype(np.int64)  # mid-ranks are multiples of 1/2
+    counts = _rank_sum_counts(doubled, len(a))
+    observed = int(doubled[: len(a)].sum())
+    total = counts.sum()
+    upper = counts[observed:].sum() / total
+    lower = counts[: observed + 1].sum() / total
+    return float(min(1.0, 2.0 * min(upper, lower)))
 
 
 class CoverageTracker:

@@ -311,7 +311,9 @@ def aggregate(records: list[dict]) -> dict:
 
 
 def min_p_value(n1: int, n2: int) -> float:
-    """Smallest two-sided exact Mann-Whitney U p-value possible with ``n1`` and ``n2`` runs (no ties)."""
+    """Smallest two-sided p-value :func:`e2r.metrics.mann_whitney` (exact, ties included) can return
+    with ``n1`` and ``n2`` runs: ``2 / C(n1 + n2, n1)``, reached when every run of one sample is
+    above every run of the other (ties only make the extreme tail heavier). 5 vs 5: 0.0079."""
     return min(1.0, 2.0 / math.comb(n1 + n2, n1))
 
 
@@ -611,14 +613,15 @@ def _markdown(out: Path, c: Campaign, data: _Data, cells: list[dict], tests: lis
         rows = [t for t in tests if t["robot"] == robot]
         if rows:
             lines += ["### E2R against each baseline", "",
-                      "Mann-Whitney U, two-sided p-value over seeds (bold: p < 0.05; `min. p` is the smallest p "
-                      "these seed counts allow).", "",
+                      "Mann-Whitney U, two-sided exact p-value over seeds, ties included (bold: p < 0.05; "
+                      "`min. p` = 2 / C(n1 + n2, n1) is the smallest p these seed counts allow, reached when "
+                      "every E2R run is above every baseline run or below it).", "",
                       "| object | baseline | repertoire size | AC | GC | runs (E2R / baseline) | min. p |",
                       "|---|---|---|---|---|---|---|"]
             for t in rows:
                 lines.append(f"| {t['object']} | {_label(t['baseline'])} | {_p_text(t['repertoire_size'])} | "
                              f"{_p_text(t['ac'])} | {_p_text(t['gc'])} | {t['n_e2r']} / {t['n_baseline']} | "
-                             f"{_num(t['min_p'], 3) if t['min_p'] is not None else 'n/a'} |")
+                             f"{format(t['min_p'], '.3g') if t['min_p'] is not None else 'n/a'} |")
             lines.append("")
         elif REFERENCE not in c.algos:
             lines += ["No significance tests: E2R is not in this campaign.", ""]
