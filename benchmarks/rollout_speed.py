@@ -10,9 +10,8 @@ rollout sent, in the same scene from the same restored state, with nothing but
 steps/s, the ratio rollout time / floor time (target <= 1.25), the world build time and peak RSS.
 
 ``--robot all`` measures kuka_claw, baxter_2f and kuka_allegro one after the other, by default on
-the YCB mug (``--object mug``), and ends with a summary table. Robots and objects whose models
-are in an asset folder need ``--assets DIR`` (default: ``$E2R_ASSETS``, else ``../shared/assets``
-beside the repository when it exists).
+the YCB mug (``--object mug``), and ends with a summary table. Every built-in robot and object
+ships with the package; user packs are found with ``--assets DIR`` (default: ``$E2R_ASSETS``).
 """
 
 from __future__ import annotations
@@ -31,7 +30,6 @@ from e2r.outcome import empty_outcomes
 from e2r.sim import bare_stepping
 
 ALL_ROBOTS = ("kuka_claw", "baxter_2f", "kuka_allegro")
-SHARED_ASSETS = Path(__file__).resolve().parents[1] / ".." / "shared" / "assets"
 
 
 def measure(robot: str, obj: str, n: int, seed: int, assets: str | None) -> dict:
@@ -80,11 +78,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", default="kuka_claw", help=f"a robot name, or 'all' ({', '.join(ALL_ROBOTS)})")
     ap.add_argument("--object", default=None, help="object name (default: pb_mug, or mug with --robot all)")
-    ap.add_argument("--assets", default=None, help="asset folder (default: $E2R_ASSETS, else ../shared/assets)")
+    ap.add_argument("--assets", default=None, help="asset folder with user packs (default: $E2R_ASSETS)")
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    assets = args.assets or os.environ.get("E2R_ASSETS") or (str(SHARED_ASSETS.resolve()) if SHARED_ASSETS.is_dir() else None)
+    assets = args.assets or os.environ.get("E2R_ASSETS") or None
     robots = ALL_ROBOTS if args.robot == "all" else (args.robot,)
     obj = args.object or ("mug" if args.robot == "all" else "pb_mug")
     results = []

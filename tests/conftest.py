@@ -21,16 +21,3 @@ def claw_task():
     task = make_task("kuka_claw", "pb_mug")
     yield task
     task.close()
-
-
-SHARED_ASSETS = Path(__file__).resolve().parents[1] / ".." / "shared" / "assets"
-"""The asset folder with the Baxter, Allegro and YCB models: ``../shared/assets`` beside the repository."""
-
-
-@pytest.fixture(scope="session")
-def shared_assets() -> Path:
-    """The shared asset folder; the test is skipped (with the reason) when it is not there."""
-    if not (SHARED_ASSETS / "robots").is_dir() or not (SHARED_ASSETS / "objects").is_dir():
-        pytest.skip(f"asset folder {SHARED_ASSETS.resolve()} not found (it holds the baxter_2f, kuka_allegro and YCB "
-                    "models); put it there to run this test")
-    return SHARED_ASSETS.resolve()

@@ -11,7 +11,7 @@ import e2r
 from e2r.assets import BUILTIN_DIR, check_model, object_from_toml, robot_from_toml
 from e2r.errors import AssetError, UnknownNameError
 from e2r.registry import OBJECTS, ROBOTS, SOURCES, get_object, get_robot, model_status
-from e2r.specs import ASSETS, ObjectSpec, RobotSpec, SceneSpec
+from e2r.specs import ObjectSpec, RobotSpec, SceneSpec
 
 # The kuka_claw and pb_mug specs as they were written in Python before the pack format existed:
 # the TOML packs must give exactly these (the physics fixtures depend on every number).
@@ -67,16 +67,20 @@ def test_builtin_packs_are_spec_files_in_the_package():
         assert ROBOTS[name].genome_dim == 22  # 3 x 7 joints + the closure gene (no primitive gene by default)
     for name in ("pb_mug", *YCB):
         assert (BUILTIN_DIR / "objects" / name / "object.toml").is_file()
-    for name in YCB:  # their models are in the asset folder
-        assert OBJECTS[name].root == ASSETS and OBJECTS[name].model == f"objects/{name}/model.urdf"
+    for name in YCB:  # their models are in the package, next to the spec file
+        assert OBJECTS[name].root == str((BUILTIN_DIR / "objects" / name).resolve()) and OBJECTS[name].model == "model.urdf"
         assert OBJECTS[name].use_inertia_from_file and OBJECTS[name].mass is None
-    assert ROBOTS["baxter_2f"].root == ASSETS and ROBOTS["kuka_allegro"].root == ASSETS
+    for name in ("baxter_2f", "kuka_allegro"):
+        assert ROBOTS[name].root == str((BUILTIN_DIR / "robots" / name).resolve())
 
 
 def test_pack_files_ship_in_the_wheel():
     text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
-    assert "[tool.setuptools.package-data]" in text and "packs/robots/*/robot.toml" in text
-    assert "packs/objects/*/object.toml" in text
+    assert "[tool.setuptools.package-data]" in text and '"packs/**/*"' in text
+    # the licences and the provenance of the shipped models travel with them
+    assert (BUILTIN_DIR / "NOTICE.md").is_file() and "CC-BY-4.0" in (BUILTIN_DIR / "NOTICE.md").read_text()
+    assert {p.name for p in (BUILTIN_DIR / "LICENSES").iterdir()} >= {"CC-BY-4.0.txt", "Apache-2.0.txt",
+                                                                       "BSD-3-Clause_baxter_common.txt"}
 
 
 def test_import_e2r_reads_the_packs_without_pybullet():
@@ -88,9 +92,9 @@ def test_baxter_finger_slot_and_placement_follow_the_object():
     bx = get_robot("baxter_2f")
     slots = {"apple": "slot3", "chips_can": "slot4", "mug": "slot1", "pb_mug": "slot4"}
     for obj, slot in slots.items():
-        assert bx.for_object(obj).model == f"robots/baxter_2f/baxter_2f_{slot}.urdf"
+        assert bx.for_object(obj).model == f"baxter_2f_{slot}.urdf"
     for obj in ("gelatin_box", "power_drill", "some_user_object"):
-        assert bx.for_object(obj).model == "robots/baxter_2f/baxter_2f.urdf"  # slot 2
+        assert bx.for_object(obj).model == "baxter_2f.urdf"  # slot 2
     assert bx.for_object("mug").scene.object_xy == (0.0, 0.0)
     assert bx.for_object("apple").scene.object_xy == (-0.1003, 0.2214)
     assert bx.for_object("gelatin_box").scene == bx.scene
@@ -107,13 +111,25 @@ def test_allegro_primitive_gene_is_an_option():
         dataclasses.replace(al, grasp_primitives=((99,),))
 
 
-def test_make_task_needs_the_asset_folder_for_asset_models(monkeypatch):
+def test_every_builtin_setup_needs_no_asset_folder(monkeypatch):
     monkeypatch.delenv("E2R_ASSETS", raising=False)
-    with pytest.raises(AssetError, match="robot 'baxter_2f' needs the asset folder.*--assets DIR.*E2R_ASSETS"):
-        e2r.make_task("baxter_2f", "pb_mug")
-    with pytest.raises(AssetError, match="object 'mug' needs the asset folder"):
-        e2r.make_task("kuka_claw", "mug")
-    assert model_status(ROBOTS["baxter_2f"]).startswith("needs the asset folder")
+    for spec in [*ROBOTS.values(), *OBJECTS.values()]:
+        if SOURCES[("robot" if isinstance(spec, RobotSpec) else "object", spec.name)] == "built-in":
+            assert model_status(spec) == "ok", spec.name
+    task = e2r.make_task("baxter_2f", "mug")
+    assert task.robot.root == str((BUILTIN_DIR / "robots" / "baxter_2f").resolve())
+    assert task.robot.model == "baxter_2f_slot1.urdf" and task.robot.scene.object_xy == (0.0, 0.0)
+    for name in YCB:
+        check_model(Path(OBJECTS[name].root) / OBJECTS[name].model)  # well-formed, every mesh present
+
+
+def test_user_pack_needs_the_asset_folder_for_asset_models(tmp_path, monkeypatch):
+    monkeypatch.delenv("E2R_ASSETS", raising=False)
+    path = _write(tmp_path / "objects" / "far_mug" / "object.toml", 'root = "assets"\nmodel = "objects/far_mug/m.urdf"\n')
+    spec = object_from_toml(path)
+    with pytest.raises(AssetError, match="object 'far_mug' needs the asset folder.*--assets DIR.*E2R_ASSETS"):
+        e2r.make_task("kuka_claw", spec)
+    assert model_status(spec).startswith("needs the asset folder")
     assert model_status(ROBOTS["kuka_claw"]) == "ok"
 
 
@@ -126,18 +142,22 @@ def test_asset_folder_must_exist(tmp_path, monkeypatch):
 
 
 def test_missing_model_in_the_asset_folder_is_named(tmp_path):
-    with pytest.raises(AssetError, match=f"model file not found: .*looked for {tmp_path}/robots/baxter_2f/baxter_2f_slot1.urdf"):
-        e2r.make_task("baxter_2f", "mug", assets=tmp_path)
-    assert model_status(ROBOTS["baxter_2f"], tmp_path).startswith(f"missing {tmp_path}/robots/baxter_2f/baxter_2f.urdf")
+    path = _write(tmp_path / "objects" / "far_mug" / "object.toml", 'root = "assets"\nmodel = "objects/far_mug/m.urdf"\n')
+    with pytest.raises(AssetError, match=f"model file not found: .*looked for {tmp_path}/objects/far_mug/m.urdf"):
+        e2r.make_task("kuka_claw", "far_mug", assets=tmp_path)
+    assert model_status(object_from_toml(path), tmp_path).startswith(f"missing {tmp_path}/objects/far_mug/m.urdf")
 
 
-def test_shared_asset_folder_has_every_builtin_model(shared_assets):
-    for spec in [*ROBOTS.values(), *OBJECTS.values()]:
-        if SOURCES[("robot" if isinstance(spec, RobotSpec) else "object", spec.name)] == "built-in":
-            assert model_status(spec, shared_assets) == "ok", spec.name
-    task = e2r.make_task("baxter_2f", "mug", assets=shared_assets)
-    assert task.robot.root == str(shared_assets) and task.robot.model.endswith("slot1.urdf")
-    assert task.object.root == str(shared_assets) and task.robot.scene.object_xy == (0.0, 0.0)
+def test_a_user_pack_overrides_a_builtin_of_the_same_name_while_its_folder_is_given(tmp_path, caplog):
+    builtin = get_object("mug")
+    _write(tmp_path / "objects" / "mug" / "object.toml", 'root = "pybullet_data"\nmodel = "objects/mug.urdf"\nmass = 0.3\n')
+    with caplog.at_level("WARNING", logger="e2r.registry"):
+        over = get_object("mug", tmp_path)
+        get_object("mug", tmp_path)
+    assert over.mass == 0.3 and over.root == "pybullet_data"
+    notices = [r.getMessage() for r in caplog.records if "overrides the built-in" in r.getMessage()]
+    assert notices == [f"the object pack {tmp_path.resolve() / 'objects' / 'mug'} overrides the built-in object 'mug'"]
+    assert get_object("mug") == builtin and SOURCES[("object", "mug")] == "built-in"  # folder not given: the built-in
 
 
 # ---------------------------------------------------------------------------------------------- user packs
@@ -171,13 +191,13 @@ def test_pack_models_default_to_the_pack_folder(tmp_path):
         e2r.make_task("kuka_claw", spec)
 
 
-def test_a_pack_extending_allegro_switches_the_primitive_gene_on(tmp_path, shared_assets):
+def test_a_pack_extending_allegro_switches_the_primitive_gene_on(tmp_path):
     _write(tmp_path / "robots" / "allegro_prim" / "robot.toml", 'extends = "kuka_allegro"\nuse_grasp_primitive = true\n')
-    # the pack is in the user's folder, its model stays in the (read-only) shared one: a search path
-    task = e2r.make_task("allegro_prim", "apple", assets=f"{tmp_path}:{shared_assets}")
-    assert task.genome_dim == 23 and task.robot.root == str(shared_assets) and task.object.root == str(shared_assets)
-    assert task.robot == dataclasses.replace(get_robot("kuka_allegro"), name="allegro_prim", use_grasp_primitive=True,
-                                             root=str(shared_assets))
+    # the pack is in the user's folder, its model stays in the built-in pack's folder
+    task = e2r.make_task("allegro_prim", "apple", assets=tmp_path)
+    builtin = get_robot("kuka_allegro")
+    assert task.genome_dim == 23 and task.robot.root == builtin.root
+    assert task.robot == dataclasses.replace(builtin, name="allegro_prim", use_grasp_primitive=True)
 
 
 @pytest.mark.parametrize(
@@ -220,11 +240,14 @@ def test_malformed_robot_spec_names_the_file_and_the_field(tmp_path, text, messa
     assert str(path) in str(err.value) and message in str(err.value)
 
 
-def test_a_pack_cannot_take_a_builtin_name(tmp_path):
-    _write(tmp_path / "robots" / "kuka_claw" / "robot.toml", 'extends = "kuka_claw"\n')
-    e2r.make_task("kuka_claw", "pb_mug", assets=tmp_path)  # a lookup by name finds the built-in first
-    with pytest.raises(AssetError, match="has the name of a built-in robot; rename its folder"):
-        e2r.registry.register_folder(tmp_path)
+def test_a_pack_with_a_builtin_name_extending_it_changes_only_what_it_sets(tmp_path, caplog):
+    _write(tmp_path / "robots" / "kuka_claw" / "robot.toml", 'extends = "kuka_claw"\ngripper_force = [4.0, 4.0, 4.0, 4.0]\n')
+    with caplog.at_level("WARNING", logger="e2r.registry"):
+        task = e2r.make_task("kuka_claw", "pb_mug", assets=tmp_path)
+        e2r.registry.register_folder(tmp_path)  # as `e2r robots --assets DIR` does: extends the built-in again
+    assert task.robot == dataclasses.replace(KUKA_CLAW_V1, gripper_force=(4.0,) * 4)
+    assert ROBOTS["kuka_claw"] == task.robot and "overrides the built-in robot 'kuka_claw'" in caplog.text
+    assert get_robot("kuka_claw") == KUKA_CLAW_V1  # without the folder: the built-in
 
 
 def test_unknown_name_lists_folder_packs(tmp_path):

@@ -69,12 +69,14 @@ def test_wrong_genome_shape_from_file(tmp_path):
     assert res.returncode == 2 and "cannot read" in res.stderr and "Traceback" not in res.stderr
 
 
-def test_robots_list_shows_sources_and_model_files(shared_assets, tmp_path):
-    rows = {line.split("\t")[0]: line for line in e2r("robots", "--assets", str(shared_assets)).stdout.splitlines()}
+def test_robots_list_shows_sources_and_model_files(tmp_path):
+    rows = {line.split("\t")[0]: line for line in e2r("robots", env_assets=None).stdout.splitlines()}
     assert set(rows) >= {"kuka_claw", "baxter_2f", "kuka_allegro"}
     assert all("\tbuilt-in\tmodels: ok\t" in rows[n] for n in ("kuka_claw", "baxter_2f", "kuka_allegro"))
-    bare = {line.split("\t")[0]: line for line in e2r("robots", env_assets=None).stdout.splitlines()}
-    assert "models: needs the asset folder" in bare["baxter_2f"] and "models: ok" in bare["kuka_claw"]
+    objects = e2r("objects", env_assets=None).stdout
+    ycb = [line for line in objects.splitlines() if line.split("\t")[0] in ("apple", "chips_can", "gelatin_box", "mug", "power_drill")]
+    assert len(ycb) == 5 and all("\tbuilt-in\tmodels: ok\t" in line and "YCB" in line for line in ycb)
+    assert "YCB Object and Model Set" in objects and "CC-BY-4.0" in objects  # the attribution is visible
     pack = tmp_path / "objects" / "big_mug"
     pack.mkdir(parents=True)
     (pack / "object.toml").write_text('model = "big_mug.urdf"\n')
@@ -92,28 +94,38 @@ def test_broken_pack_is_one_line_naming_file_and_field(tmp_path):
         assert f"{pack / 'robot.toml'}: field 'ee_link' must be an integer" in res.stderr
 
 
-def test_asset_models_without_a_folder_is_one_line(monkeypatch):
-    res = e2r("rollout", "--robot", "baxter_2f", "--random", "1", check=False, env_assets=None)
+def test_asset_models_without_a_folder_is_one_line(tmp_path):
+    pack = tmp_path / "objects" / "far_mug"
+    pack.mkdir(parents=True)
+    (pack / "object.toml").write_text('root = "assets"\nmodel = "objects/far_mug/m.urdf"\n')
+    res = e2r("rollout", "--object", "far_mug", "--random", "1", check=False, env_assets=str(tmp_path))
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
-    assert "robot 'baxter_2f' needs the asset folder" in res.stderr and "E2R_ASSETS" in res.stderr
+    assert f"model file not found: looked for {tmp_path}/objects/far_mug/m.urdf" in res.stderr or \
+        "far_mug" in res.stderr and "m.urdf" in res.stderr
 
 
 @pytest.mark.sim
-def test_rollout_of_a_stored_baxter_grasp_through_e2r_assets(shared_assets, tmp_path):
+def test_rollout_of_a_stored_baxter_grasp_with_no_asset_folder(tmp_path):
     from pathlib import Path
 
     with np.load(Path(__file__).parent / "fixtures" / "baxter_2f_grasps.npz") as d:
         np.save(tmp_path / "g.npy", d["gelatin_box_success"][:1])
         t_touch = int(d["gelatin_box_t_touch"][0])
     res = e2r("rollout", "--robot", "baxter_2f", "--object", "gelatin_box", "--genomes", str(tmp_path / "g.npy"),
-              env_assets=str(shared_assets))
+              env_assets=None)
     row = json.loads(res.stdout)
     assert row["success"] is True and row["t_touch"] == t_touch and res.stderr == ""
 
 
 @pytest.mark.sim
-def test_run_takes_the_asset_folder(shared_assets, tmp_path):
-    res = e2r("run", "--robot", "baxter_2f", "--object", "gelatin_box", "--assets", str(shared_assets), "--budget", "8",
+def test_run_takes_the_asset_folder(tmp_path):
+    # a user pack in --assets (it extends the built-in Baxter) and a built-in object, no other folder
+    pack = tmp_path / "a" / "robots" / "slow_baxter"
+    pack.mkdir(parents=True)
+    (pack / "robot.toml").write_text('extends = "baxter_2f"\ngripper_max_velocity = 0.5\n')
+    res = e2r("run", "--robot", "slow_baxter", "--object", "gelatin_box", "--assets", str(tmp_path / "a"), "--budget", "8",
               "--mu", "4", "--lambda", "4", "--out", str(tmp_path / "r"), "--no-progress", env_assets=None)
     assert json.loads(res.stdout)["rollouts"] == 8
-    assert json.loads((tmp_path / "r" / "config.json").read_text())["task"]["robot"]["root"] == str(shared_assets)
+    task = json.loads((tmp_path / "r" / "config.json").read_text())["task"]
+    assert task["robot"]["name"] == "slow_baxter" and task["robot"]["gripper_max_velocity"] == 0.5
+    assert task["object"]["root"].endswith("packs/objects/gelatin_box")

@@ -14,8 +14,10 @@ pack-only:
 * ``extends`` (robots only): the name of another robot whose fields this pack starts from.
 
 The built-in robots and objects are packs too (``e2r/packs/robots/*/robot.toml`` and
-``e2r/packs/objects/*/object.toml`` inside the package); their models are in ``pybullet_data`` or
-in the asset folder. Nothing here imports pybullet. See ``docs/assets.md``.
+``e2r/packs/objects/*/object.toml`` inside the package); their models are in ``pybullet_data``
+(kuka_claw, pb_mug) or next to their spec files (Baxter, Allegro and the YCB objects; licences and
+provenance in ``e2r/packs/NOTICE.md`` and ``e2r/packs/LICENSES/``). Nothing here imports pybullet.
+See ``docs/assets.md``.
 """
 
 from __future__ import annotations
@@ -36,7 +38,11 @@ from e2r.specs import ASSETS, PYBULLET_DATA, ObjectSpec, RobotSpec
 ROBOT_FILE = "robot.toml"
 OBJECT_FILE = "object.toml"
 BUILTIN_DIR = Path(__file__).parent / "packs"
-"""The package's own packs (an asset folder holding spec files only)."""
+"""The package's own packs (an asset folder: spec files and the model files they name)."""
+
+YCB_ATTRIBUTION = ("YCB Object and Model Set (B. Calli, A. Walsman, A. Singh, S. Srinivasa, P. Abbeel, A. M. Dollar, "
+                   "\"Benchmarking in Manipulation Research\", IEEE RAM 2015), CC-BY-4.0")
+"""Attribution of the built-in YCB objects' geometry and textures (CC-BY-4.0 asks for it)."""
 
 PACK_ROOT = "pack"
 """``root`` value meaning "the folder of the spec file" (the default for packs)."""
@@ -285,6 +291,7 @@ def spec_models(spec: RobotSpec | ObjectSpec) -> list[str]:
 
 __all__ = [
     "BUILTIN_DIR",
+    "YCB_ATTRIBUTION",
     "OBJECT_FILE",
     "ROBOT_FILE",
     "check_model",

@@ -33,6 +33,12 @@ def _listing(kind: str, args: argparse.Namespace) -> int:
         models = "models: ok" if status == "ok" else f"models: {status}"
         genes = [f"{spec.genome_dim} genes"] if kind == "robot" else []
         print("\t".join([name, *genes, SOURCES.get((kind, name), "python"), models, spec.description]))
+    if kind == "object":
+        from e2r.assets import BUILTIN_DIR, YCB_ATTRIBUTION
+
+        ycb = [n for n in sorted(table) if SOURCES.get((kind, n)) == "built-in" and "YCB" in table[n].description]
+        if ycb:  # the licence asks for attribution wherever the YCB models ship
+            print(f"# {', '.join(ycb)}: {YCB_ATTRIBUTION}; provenance and licences: {BUILTIN_DIR / 'NOTICE.md'}")
     return 0
 
 

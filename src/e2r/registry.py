@@ -8,11 +8,13 @@ The built-in ones are packs shipped inside the package (``e2r/packs/robots/<name
   floor at z = -1 m, a 1.4 x 1.4 m table whose top is at z = -0.2 m, the robot base beside the table
   and the object 0.6 m in front of the base.
 * ``baxter_2f``, ``kuka_allegro`` and the YCB objects (``apple``, ``chips_can``, ``gelatin_box``,
-  ``mug``, ``power_drill``) follow qd_grasp's scenes; their model files are in an asset folder
-  (``assets=DIR``, ``--assets DIR`` or ``$E2R_ASSETS``).
+  ``mug``, ``power_drill``) follow qd_grasp's scenes; their model files ship inside the package,
+  next to their spec files (licences and provenance: ``e2r/packs/NOTICE.md``).
 
 User packs in an asset folder (``DIR/robots/<name>/robot.toml``, ``DIR/objects/<name>/object.toml``)
-are registered by name when that folder is given (see :mod:`e2r.assets` and ``docs/assets.md``).
+are registered by name when that folder is given (see :mod:`e2r.assets` and ``docs/assets.md``). A
+user pack with the name of a built-in one overrides it while that folder is given (one warning line
+says so); without the folder the built-in one is used again.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ log = logging.getLogger(__name__)
 BUILTIN = "built-in"
 
 _builtin_robots, _builtin_objects = _packs.load_folder(_packs.BUILTIN_DIR)
+BUILTINS: dict[str, dict] = {"robot": dict(_builtin_robots), "object": dict(_builtin_objects)}
+"""The built-in specs by kind and name (kept when a user pack overrides one of them)."""
+_noticed: set[tuple[str, str, str]] = set()
 
 ROBOTS: dict[str, RobotSpec] = dict(sorted(_builtin_robots.items()))
 """Registered robots by name (the built-in ones, then any registered pack)."""
@@ -54,10 +59,11 @@ def _available(kind: str, names, folders: list[Path]) -> str:
 
 
 def _lookup(kind: str, name: str, assets: str | os.PathLike | list | None, _visiting: frozenset = frozenset()):
-    """A built-in (or Python-registered) spec, else the pack read afresh from the first asset folder
-    that has it (so an edited spec file is picked up), else a pack registered earlier."""
+    """A Python-registered spec, else the pack read afresh from the first asset folder that has it
+    (so an edited spec file is picked up; it overrides a built-in of that name), else the built-in
+    spec, else a pack registered earlier."""
     table = ROBOTS if kind == "robot" else OBJECTS
-    if name in table and SOURCES.get((kind, name)) in (BUILTIN, "python"):
+    if name in table and SOURCES.get((kind, name)) == "python":
         return table[name]
     folders = asset_folders(assets)
     for folder in folders:
@@ -72,11 +78,16 @@ def _lookup(kind: str, name: str, assets: str | os.PathLike | list | None, _visi
                     _lookup("robot", parent, folders, _visiting | {name})
                 except UnknownNameError:
                     pass  # robot_from_toml names the file and its 'extends' field
-            spec = _packs.robot_from_toml(path, parents=ROBOTS)
+            spec = _packs.robot_from_toml(path, parents={**ROBOTS, **BUILTINS["robot"]})  # extends a built-in name: the built-in
         else:
             spec = _packs.object_from_toml(path)
         _register(kind, table, spec, str(path.parent))
         return spec
+    if name in BUILTINS[kind]:
+        if SOURCES.get((kind, name)) != BUILTIN:  # an override registered earlier: its folder is not given now
+            table[name] = BUILTINS[kind][name]
+            SOURCES[(kind, name)] = BUILTIN
+        return BUILTINS[kind][name]
     if name in table:
         return table[name]
     hint = "" if folders else f" (packs in an asset folder: pass --assets DIR or set {ASSETS_ENV})"
@@ -96,21 +107,23 @@ def get_object(name: str, assets: str | os.PathLike | list | None = None) -> Obj
 
 
 def _register(kind: str, table: dict, spec, source: str | None) -> None:
-    """Register ``spec`` in ``table``; ``source`` is its pack folder (a pack cannot take a built-in name)."""
+    """Register ``spec`` in ``table``; ``source`` is its pack folder. A pack with the name of a
+    built-in overrides it (one warning line, once per pack folder)."""
     key = (kind, spec.name)
-    if source is not None and SOURCES.get(key) == BUILTIN:
-        raise AssetError(f"{kind} pack {spec.name!r} ({source}) has the name of a built-in {kind}; rename its folder")
+    if source is not None and spec.name in BUILTINS[kind] and (kind, spec.name, source) not in _noticed:
+        _noticed.add((kind, spec.name, source))
+        log.warning("the %s pack %s overrides the built-in %s %r", kind, source, kind, spec.name)
     table[spec.name] = spec
     SOURCES[key] = source or "python"
 
 
 def register_robot(spec: RobotSpec, source: str | None = None) -> None:
-    """Register ``spec`` under its name; ``source`` is the pack's folder (a pack cannot take a built-in name)."""
+    """Register ``spec`` under its name; ``source`` is the pack's folder (a pack overrides a built-in of that name)."""
     _register("robot", ROBOTS, spec, source)
 
 
 def register_object(spec: ObjectSpec, source: str | None = None) -> None:
-    """Register ``spec`` under its name; ``source`` is the pack's folder (a pack cannot take a built-in name)."""
+    """Register ``spec`` under its name; ``source`` is the pack's folder (a pack overrides a built-in of that name)."""
     _register("object", OBJECTS, spec, source)
 
 
@@ -119,7 +132,7 @@ def register_folder(assets: str | os.PathLike | list) -> tuple[list[str], list[s
     robot_names: list[str] = []
     object_names: list[str] = []
     for folder in reversed(asset_folders(assets)):  # the first folder wins a name clash
-        robots, objects = _packs.load_folder(folder, parents=ROBOTS)
+        robots, objects = _packs.load_folder(folder, parents={**ROBOTS, **BUILTINS["robot"]})
         for name, spec in robots.items():
             register_robot(spec, source=str(folder / "robots" / name))
         for name, spec in objects.items():

@@ -29,10 +29,10 @@ def test_kuka_claw_outcomes_unchanged(claw_task):
 
 
 @pytest.mark.parametrize("robot", ["baxter_2f", "kuka_allegro"])
-def test_asset_robot_outcomes_unchanged(robot, shared_assets):
+def test_asset_robot_outcomes_unchanged(robot):
     from e2r import make_task
 
-    task = make_task(robot, "pb_mug", assets=shared_assets)
+    task = make_task(robot, "pb_mug")
     try:
         _check(task, robot)
     finally:

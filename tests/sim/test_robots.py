@@ -24,8 +24,8 @@ def _tilt_deg(q) -> float:
 
 
 @pytest.mark.parametrize("robot, obj", PAIRS, ids=[f"{r}-{o}" for r, o in PAIRS])
-def test_object_rests_still_on_the_table(robot, obj, shared_assets):
-    task = make_task(robot, obj, assets=shared_assets)
+def test_object_rests_still_on_the_table(robot, obj):
+    task = make_task(robot, obj)
     try:
         w = task.world
         rest = np.array(w.info.rest_position)
@@ -64,11 +64,11 @@ GRASPS = [("kuka_claw", "mug"), ("kuka_claw", "power_drill"),
 
 
 @pytest.mark.parametrize("robot, obj", GRASPS, ids=[f"{r}-{o}" for r, o in GRASPS])
-def test_stored_grasp_succeeds(robot, obj, shared_assets):
+def test_stored_grasp_succeeds(robot, obj):
     """A scripted grasp (tests/fixtures/make_fixtures.py grasps) replays as stored."""
     d = _stored(robot)
     g = d[f"{obj}_success"][:1]
-    task = make_task(robot, obj, assets=shared_assets)
+    task = make_task(robot, obj)
     try:
         out = task.evaluate(g)
         assert out.success.all() and out.valid.all() and out.touched.all()
@@ -93,8 +93,8 @@ def test_every_pair_but_the_claw_on_the_chips_can_has_stored_grasps():
             assert d[f"{obj}_success"].shape[1] == 22
 
 
-def test_baxter_stands_on_the_floor_and_loads_the_slot_of_the_object(shared_assets):
-    task = make_task("baxter_2f", "mug", assets=shared_assets)
+def test_baxter_stands_on_the_floor_and_loads_the_slot_of_the_object():
+    task = make_task("baxter_2f", "mug")
     try:
         w = task.world
         # base_frame = "link": the torso frame is where the spec puts it (the inertial frame is offset)
@@ -114,9 +114,9 @@ def test_baxter_stands_on_the_floor_and_loads_the_slot_of_the_object(shared_asse
         task.close()
 
 
-def test_allegro_primitive_keeps_the_discarded_fingers_open(shared_assets):
+def test_allegro_primitive_keeps_the_discarded_fingers_open():
     spec = dataclasses.replace(get_robot("kuka_allegro"), use_grasp_primitive=True)
-    task = make_task(spec, "apple", assets=shared_assets)
+    task = make_task(spec, "apple")
     try:
         ctl, w = task.controller, task.world
         assert task.genome_dim == 23
