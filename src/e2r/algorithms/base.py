@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from e2r.core.archive import ArrayStore, SuccessArchive
-from e2r.core.novelty import eligible_rows, multi_novelty
+from e2r.core.novelty import KDTREE_MAX_DIM, GrowingKnn, eligible_rows, growing_novelty, multi_novelty
 from e2r.core.operators import gaussian_mutation, uniform_genomes
 from e2r.core.selection import multi_bc_select, refill, sample_indices
 from e2r.outcome import DEFAULT_ELIGIBILITY, DESCRIPTORS, Outcomes, check_eligibility
@@ -348,6 +348,10 @@ class NoveltyAlgorithm(Algorithm):
         self.k, self.n_a, self.knn_backend = int(k), int(n_a), knn_backend
         self.eligibility = check_eligibility(eligibility)
         self._archive = ArrayStore()
+        self._archive_knn: dict[str, tuple[int, int, GrowingKnn]] = {}  # name -> (epoch, rows, index)
+        self.reference_knn = False
+        """True: rebuild a k-d tree over population + archive at every generation (the e2r 0.1
+        code path, kept to test that the incremental one gives the same bits)."""
 
     @property
     def config(self) -> dict[str, Any]:
@@ -370,13 +374,39 @@ class NoveltyAlgorithm(Algorithm):
             out[name] = b
         return out
 
+    def _incremental_knn(self, dim: int) -> bool:
+        """Whether descriptors of dimension ``dim`` go through the kept k-d trees (the k-d tree
+        backend; the brute-force one has no tree to keep)."""
+        kdtree = self.knn_backend == "kdtree" or (self.knn_backend == "auto" and dim <= KDTREE_MAX_DIM)
+        return kdtree and not self.reference_knn
+
+    def _archive_index(self, name: str, dim: int) -> GrowingKnn:
+        """The kept k-d trees over the archive's eligible ``name`` rows, brought up to date."""
+        epoch, rows, index = self._archive_knn.get(name, (-1, 0, None))
+        if index is None or epoch != self._archive.epoch or rows > len(self._archive):
+            rows, index = 0, GrowingKnn(dim)
+        if rows < len(self._archive):
+            new = np.asarray(self._archive[name][rows:], np.float64)
+            index.extend(new[eligible_rows(new)])
+        self._archive_knn[name] = (self._archive.epoch, len(self._archive), index)
+        return index
+
     def _novelty(self, pool_desc: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Novelty of the pool rows against pool + archive."""
-        if len(self._archive):
-            ref = {name: np.concatenate([d, self._archive[name]]) for name, d in pool_desc.items()}
-        else:
-            ref = dict(pool_desc)
-        return multi_novelty(pool_desc, ref, self.k, self_index=True, backend=self.knn_backend)
+        """Novelty of the pool rows against pool + archive (eligible rows only, see
+        :func:`e2r.core.novelty.multi_novelty`)."""
+        result: dict[str, np.ndarray] = {}
+        for name, d in pool_desc.items():
+            d = np.asarray(d, np.float64)
+            if self._incremental_knn(d.shape[1]):
+                ok = eligible_rows(d)
+                index = self._archive_index(name, d.shape[1]) if len(self._archive) else GrowingKnn(d.shape[1])
+                out = np.full(len(d), np.nan)
+                out[ok] = growing_novelty(index, d[ok], np.arange(int(ok.sum())), self.k, extra=d[ok])
+                result[name] = out
+                continue
+            ref = np.concatenate([d, self._archive[name]]) if len(self._archive) else d
+            result.update(multi_novelty({name: d}, {name: ref}, self.k, self_index=True, backend=self.knn_backend))
+        return result
 
     def _archive_choice(self, off_desc: Mapping[str, np.ndarray], off_nov: Mapping[str, np.ndarray]) -> np.ndarray:
         """Offspring rows to archive: ``n_a`` drawn uniformly among those with an eligible descriptor."""
@@ -413,3 +443,4 @@ class NoveltyAlgorithm(Algorithm):
 
     def _load_extra_state(self, state: Mapping[str, Any]) -> None:
         self._archive.load_state_dict(state["archive"])
+        self._archive_knn = {}  # rebuilt from the archive at the next generation

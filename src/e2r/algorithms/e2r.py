@@ -9,9 +9,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from e2r.algorithms.base import OP_EXPLORE, OP_GAUSSIAN, OP_REFINE, NoveltyAlgorithm
-from e2r.core.novelty import multi_novelty
+from e2r.core.novelty import GrowingKnn, eligible_rows, growing_novelty, multi_novelty
 from e2r.core.operators import explore_refine_sigmas, gaussian_mutation
-from e2r.core.selection import most_novel
+from e2r.core.selection import most_novel, top_novel
 from e2r.outcome import DEFAULT_ELIGIBILITY
 
 logger = logging.getLogger(__name__)
@@ -20,6 +20,50 @@ APPROACH = ("b4", "b5")
 """Approach descriptors (end-effector pose at T/2)."""
 PREHENSION = ("b2", "b3")
 """Prehension descriptors (end-effector pose at first touch)."""
+
+
+class _SuccessNovelty:
+    """One descriptor's novelty within the success archive, kept between regenerations.
+
+    ``index`` holds the eligible successes' descriptors (kept k-d trees); ``row`` (n_s,) int64 is
+    each success's row in it (-1: ineligible); ``bound`` (n_s,) float64 an upper bound of its
+    novelty within the current archive (NaN: ineligible), exact where ``fresh`` (n_s,) bool.
+    Once the archive holds more than k eligible points, adding points can only shrink each of
+    a success's k nearest distances, so an exact value stays an upper bound of the later ones.
+    """
+
+    def __init__(self, dim: int) -> None:
+        self.index = GrowingKnn(dim)
+        self.row = np.zeros(0, np.int64)
+        self.bound = np.zeros(0)
+        self.fresh = np.zeros(0, bool)
+
+    def append(self, desc: np.ndarray, k: int) -> None:
+        """Add the descriptors (b, D) (NaN rows: ineligible) of new successes; the new eligible ones
+        get their exact novelty, the old ones keep theirs as bounds (or are all recomputed while
+        the archive is not bigger than k)."""
+        ok = eligible_rows(desc)
+        n_before = len(self.index)
+        row = np.full(len(desc), -1, np.int64)
+        row[ok] = n_before + np.arange(int(ok.sum()))
+        self.row = np.concatenate([self.row, row])
+        self.bound = np.concatenate([self.bound, np.full(len(desc), np.nan)])
+        self.fresh = np.concatenate([self.fresh, np.zeros(len(desc), bool)])
+        if not ok.any():
+            return
+        self.index.extend(desc[ok])
+        if n_before <= k:  # values computed on fewer than k + 1 points are no bounds: redo all
+            self.update(np.nonzero(self.row >= 0)[0], k)
+            return
+        self.fresh[:] = False
+        self.update(len(self.row) - len(desc) + np.nonzero(ok)[0], k)
+
+    def update(self, rows: np.ndarray, k: int) -> None:
+        """Exact novelty of successes ``rows`` (eligible ones) within the archive."""
+        if len(rows):
+            own = self.row[rows]
+            self.bound[rows] = growing_novelty(self.index, self.index.points[own], own, k)
+            self.fresh[rows] = True
 
 
 class E2R(NoveltyAlgorithm):
@@ -107,6 +151,7 @@ class E2R(NoveltyAlgorithm):
         self.n_restarts = 0
         self.n_regenerations = 0
         self.last_regeneration = np.zeros(0, np.int64)  # rows of a_s that formed the last regenerated population
+        self._success_novelty: dict[str, _SuccessNovelty] = {}  # kept between regenerations (a cache)
 
     @property
     def config(self) -> dict[str, Any]:
@@ -132,9 +177,19 @@ class E2R(NoveltyAlgorithm):
             self.regenerate()
 
     def regeneration_indices(self) -> np.ndarray:
-        """Rows of ``a_s`` that :meth:`regenerate` would take: approach group first, then prehension."""
+        """Rows of ``a_s`` that :meth:`regenerate` would take: approach group first, then prehension.
+
+        Incremental (k-d tree backend): only the new successes' novelty is computed; the others
+        keep their last exact value as an upper bound (novelty only falls as the archive grows)
+        and are recomputed only while they rank among the candidates, until the top ``n_R`` are
+        all exact: the same picks, in the same order, as ranking the exact novelty of all."""
         n_s = len(self._successes)
         n_r = max(1, min(self.mu, n_s) // 2)
+        if self.knn_backend != "brute" and not self.reference_knn:
+            self._sync_success_novelty()
+            approach = self._top_exact(APPROACH, n_r, np.zeros(0, np.int64))
+            idx = np.concatenate([approach, self._top_exact(PREHENSION, n_r, approach)])
+            return idx if len(idx) else np.arange(min(n_s, 2 * n_r))
         desc = self.descriptors(self._successes.descriptor_outcomes)
         names = APPROACH + PREHENSION
         nov = multi_novelty({n: desc[n] for n in names}, {n: desc[n] for n in names}, self.k, True, self.knn_backend)
@@ -145,6 +200,34 @@ class E2R(NoveltyAlgorithm):
         if len(idx) == 0:  # no success has eligible approach/prehension descriptors (inconsistent outcomes)
             idx = np.arange(min(n_s, 2 * n_r))
         return idx
+
+    def _sync_success_novelty(self) -> None:
+        """Bring the kept success-archive novelty up to the archive (new rows only)."""
+        n_s = len(self._successes)
+        done = len(next(iter(self._success_novelty.values())).row) if self._success_novelty else 0
+        if done > n_s:  # the archive was replaced: start over
+            self._success_novelty, done = {}, 0
+        if done == n_s:
+            return
+        desc = self.descriptors(self._successes.descriptor_outcomes[done:n_s])
+        for name in APPROACH + PREHENSION:
+            d = np.asarray(desc[name], np.float64)
+            self._success_novelty.setdefault(name, _SuccessNovelty(d.shape[1])).append(d, self.k)
+
+    def _top_exact(self, names: tuple[str, str], n: int, exclude: np.ndarray) -> np.ndarray:
+        """``most_novel`` of the summed exact novelty on ``names``, ``exclude`` rows left out,
+        recomputing stale bounds until the top ``n`` are all exact."""
+        a, b = (self._success_novelty[name] for name in names)
+        while True:
+            score = a.bound + b.bound
+            score[exclude] = np.nan
+            cand = top_novel(score, 2 * n)
+            exact = a.fresh[cand] & b.fresh[cand]
+            if exact[:n].all():
+                return cand[:n]
+            stale = cand[~exact]
+            for s in (a, b):
+                s.update(stale[~s.fresh[stale]], self.k)
 
     def regenerate(self) -> None:
         """Replace the population by the most novel successes (see the class docstring)."""
@@ -184,3 +267,4 @@ class E2R(NoveltyAlgorithm):
         self._restarted_at, self.n_restarts = int(e["restarted_at"]), int(e["n_restarts"])
         self.n_regenerations = int(e["n_regenerations"])
         self.last_regeneration = np.array(e["last_regeneration"], np.int64)
+        self._success_novelty = {}  # rebuilt from the success archive at the next regeneration

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import fields
 
@@ -10,16 +11,22 @@ import numpy as np
 from e2r.outcome import Outcomes, empty_outcomes
 
 
+_EPOCHS = itertools.count()
+
+
 class ArrayStore:
     """Named arrays sharing a first axis, appended in batches, with capacity doubling.
 
     Field names, trailing shapes and dtypes are fixed by the first :meth:`append`. Accessors return
-    read-only views of the filled part (snapshots: later appends may reallocate).
+    read-only views of the filled part (snapshots: later appends may reallocate). Rows are never
+    changed once appended: :attr:`epoch` (unique per store and per :meth:`clear`) and the length
+    tell a cache built over rows ``[0, len)`` whether it still holds.
     """
 
     def __init__(self) -> None:
         self._data: dict[str, np.ndarray] = {}
         self._size = 0
+        self.epoch = next(_EPOCHS)
 
     def __len__(self) -> int:
         return self._size
@@ -58,6 +65,7 @@ class ArrayStore:
     def clear(self) -> None:
         """Empty the store (fields are redefined by the next append)."""
         self._data, self._size = {}, 0
+        self.epoch = next(_EPOCHS)
 
     def state_dict(self) -> dict:
         return {"size": self._size, "fields": {name: a[: self._size].copy() for name, a in self._data.items()}}

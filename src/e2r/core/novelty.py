@@ -7,6 +7,8 @@ as neighbours at distance 0. A query with no other point in the reference set ge
 (default ``inf``: "nothing around it", the most novel under max-selection).
 
 Backends: scipy ``cKDTree`` for D <= 10, chunked numpy brute force above (``backend="auto"``).
+:class:`GrowingKnn` and :func:`growing_novelty` give the k-d tree backend's results bit for bit
+against a growing reference set (an archive) without rebuilding a tree over it at every query.
 """
 
 from __future__ import annotations
@@ -107,7 +109,6 @@ def novelty(
         return out
     if backend == "auto":
         backend = "kdtree" if queries.shape[1] <= KDTREE_MAX_DIM else "brute"
-    has_self = self_idx >= 0
     if backend == "brute":
         kk = min(k, n)
         dist, _ = _knn_brute(queries, reference, kk, self_idx)
@@ -115,23 +116,149 @@ def novelty(
     elif backend == "kdtree":
         kk = min(k + 1, n)
         dist, nn = _knn_kdtree(queries, reference, kk)
-        keep = np.ones((m, kk), bool)
-        is_self = nn == self_idx[:, None]
-        found = is_self.any(axis=1)
-        first_self = np.argmax(is_self, axis=1)
-        rows = np.nonzero(has_self & found)[0]
-        keep[rows, first_self[rows]] = False
-        # self not among the kk returned: kk >= 1 points tie with it at distance 0, so dropping
-        # the last column leaves k zero-distance others, exactly as excluding self would.
-        keep[has_self & ~found, kk - 1] = False
-        if kk > k:  # queries not in the reference only use the first k
-            keep[~has_self, k:] = False
+        keep = _kdtree_keep(nn, self_idx, k, kk)
     else:
         raise ValueError(f"backend must be 'auto', 'kdtree' or 'brute', got {backend!r}")
+    _mean_kept(dist, keep, out)
+    return out
+
+
+def _kdtree_keep(nn: np.ndarray, self_idx: np.ndarray, k: int, kk: int) -> np.ndarray:
+    """(m, kk) bool: the neighbour columns that count, given the kk nearest (self included) by
+    index ``nn`` (m, kk) sorted by distance: the query's own row is dropped by index."""
+    m = len(nn)
+    has_self = self_idx >= 0
+    keep = np.ones((m, kk), bool)
+    is_self = nn == self_idx[:, None]
+    found = is_self.any(axis=1)
+    first_self = np.argmax(is_self, axis=1)
+    rows = np.nonzero(has_self & found)[0]
+    keep[rows, first_self[rows]] = False
+    # self not among the kk returned: kk >= 1 points tie with it at distance 0, so dropping
+    # the last column leaves k zero-distance others, exactly as excluding self would.
+    keep[has_self & ~found, kk - 1] = False
+    if kk > k:  # queries not in the reference only use the first k
+        keep[~has_self, k:] = False
+    return keep
+
+
+def _mean_kept(dist: np.ndarray, keep: np.ndarray, out: np.ndarray) -> None:
+    """``out[i]`` = mean of ``dist[i, keep[i]]`` where any column is kept (rows summed in one
+    fixed order, so that the same (m, kk) distances give the same bits whatever m is)."""
     count = keep.sum(axis=1)
     total = np.where(keep, dist, 0.0).sum(axis=1)
     ok = count > 0
     out[ok] = total[ok] / count[ok]
+
+
+REBUILD_ROWS = 2048
+"""Rows a :class:`GrowingKnn` keeps in its small tree before it rebuilds its big tree over all rows."""
+
+
+class GrowingKnn:
+    """Exact k nearest neighbours in an append-only point set, without a k-d tree rebuilt over
+    every point at each query.
+
+    The points (n, D) float64 sit in two scipy cKDTrees: a big one over the first ``n_big`` rows,
+    rebuilt over all rows only once more than ``rebuild_rows`` rows have been appended since, and
+    a small one over the rest, rebuilt when rows arrive or when a query brings ``extra`` points
+    (e.g. the current population). A query asks every tree for its kk nearest and merges them.
+    A (query, point) distance comes from the same cKDTree routine whichever tree holds the point,
+    so the merged kk distances are bit-identical to those of one tree over all points;
+    neighbours are ordered by (distance, index): ties go to the lower index.
+    """
+
+    def __init__(self, dim: int, rebuild_rows: int = REBUILD_ROWS) -> None:
+        self.dim, self.rebuild_rows = int(dim), int(rebuild_rows)
+        self._buf = np.empty((64, self.dim))
+        self._n = 0
+        self._big: cKDTree | None = None
+        self._n_big = 0
+        self._small: cKDTree | None = None  # over rows [n_big, n), no extra points; None: stale
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n, D) the points, in insertion order (a read-only view)."""
+        view = self._buf[: self._n]
+        view.flags.writeable = False
+        return view
+
+    def extend(self, points: np.ndarray) -> None:
+        """Append ``points`` (b, D), finite."""
+        points = np.asarray(points, np.float64).reshape(-1, self.dim)
+        if not len(points):
+            return
+        if self._n + len(points) > len(self._buf):
+            grown = np.empty((max(2 * len(self._buf), self._n + len(points)), self.dim))
+            grown[: self._n] = self._buf[: self._n]
+            self._buf = grown
+        self._buf[self._n : self._n + len(points)] = points
+        self._n += len(points)
+        self._small = None
+        if self._n - self._n_big > self.rebuild_rows:
+            self._big = _tree(self._buf[: self._n].copy())
+            self._n_big = self._n
+
+    def query(self, queries: np.ndarray, kk: int, extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The ``kk`` nearest of ``extra`` (e, D) + the points to each of ``queries`` (m, D):
+        distances (m, kk) ascending and indices (m, kk) in that numbering (extra rows first, then
+        ``e + row``). Needs ``kk <= e + n``."""
+        queries = np.asarray(queries, np.float64).reshape(-1, self.dim)
+        n_extra = 0 if extra is None else len(extra)
+        if not 1 <= kk <= n_extra + self._n:
+            raise ValueError(f"kk must be in [1, {n_extra + self._n}], got {kk}")
+        workers = -1 if len(queries) >= PARALLEL_QUERIES else 1
+        parts = []
+        if self._n_big:
+            d, i = self._big.query(queries, k=min(kk, self._n_big), workers=workers)
+            parts.append((d, i + n_extra))
+        recent = self._buf[self._n_big : self._n]
+        if n_extra:
+            small = _tree(np.concatenate([np.asarray(extra, np.float64), recent]))
+        else:
+            if self._small is None and len(recent):
+                self._small = _tree(recent.copy())
+            small = self._small
+        if small is not None:
+            d, i = small.query(queries, k=min(kk, small.n), workers=workers)
+            i = i.reshape(len(queries), -1)
+            i = np.where(i >= n_extra, i + self._n_big, i)  # recent rows come after the extra ones
+            parts.append((d, i))
+        dist = np.concatenate([d.reshape(len(queries), -1) for d, _ in parts], axis=1)
+        idx = np.concatenate([i.reshape(len(queries), -1) for _, i in parts], axis=1).astype(np.int64)
+        order = np.lexsort((idx, dist), axis=1)[:, :kk]
+        return (np.ascontiguousarray(np.take_along_axis(dist, order, axis=1)),
+                np.ascontiguousarray(np.take_along_axis(idx, order, axis=1)))
+
+
+def _tree(points: np.ndarray) -> cKDTree:
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
+def growing_novelty(
+    index: GrowingKnn,
+    queries: np.ndarray,
+    self_index: np.ndarray,
+    k: int = 15,
+    extra: np.ndarray | None = None,
+    isolated: float = np.inf,
+) -> np.ndarray:
+    """Novelty (m,) of ``queries`` (m, D) against ``extra`` (e, D) + ``index``'s points, equal bit
+    for bit to ``novelty(queries, reference, k, self_index, "kdtree", isolated)`` with
+    ``reference = concatenate([extra, index.points])``. ``self_index`` (m,) int: each query's row
+    in that reference (-1: not in it)."""
+    queries = np.asarray(queries, np.float64).reshape(-1, index.dim)
+    m, n = len(queries), (0 if extra is None else len(extra)) + len(index)
+    self_idx = _self_index(np.asarray(self_index, np.int64), m, n)
+    out = np.full(m, float(isolated))
+    if m == 0 or n == 0:
+        return out
+    kk = min(k + 1, n)
+    dist, nn = index.query(queries, kk, extra)
+    _mean_kept(dist, _kdtree_keep(nn, self_idx, k, kk), out)
     return out
 
 

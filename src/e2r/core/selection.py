@@ -41,6 +41,21 @@ def most_novel(novelty: np.ndarray, n: int) -> np.ndarray:
     return order[:n]
 
 
+def top_novel(novelty: np.ndarray, n: int) -> np.ndarray:
+    """:func:`most_novel` (same indices, same order) in O(N + c log c) instead of O(N log N):
+    a partition finds the n-th highest value, only the c candidates at or above it are sorted."""
+    novelty = np.asarray(novelty, dtype=np.float64)
+    ok = np.nonzero(~np.isnan(novelty))[0]
+    if n <= 0:
+        return ok[:0]
+    if len(ok) <= n:
+        return most_novel(novelty, n)
+    values = novelty[ok]
+    nth = np.partition(values, len(values) - n)[len(values) - n]  # the n-th highest
+    cand = ok[values >= nth]  # ascending index, ties at the n-th value included
+    return cand[np.argsort(-novelty[cand], kind="stable")][:n]
+
+
 def multi_bc_select(novelty: Mapping[str, np.ndarray], n: int, rng: np.random.Generator) -> np.ndarray:
     """NSMBS's ``multiBCSel`` (GB ``select_n_multi_bd_tournsize``, ``tournsize='max'``).
 
