@@ -119,3 +119,108 @@ def test_multi_novelty_single_eligible_is_isolated():
     x[2] = 1.0
     got = multi_novelty({"b": x}, {"b": x}, 15, True)["b"]
     assert np.isnan(got[[0, 1, 3]]).all() and got[2] == np.inf
+
+
+# ---------------------------------------------------------------- kept trees over a growing set
+from e2r.core.novelty import GrowingKnn, growing_novelty  # noqa: E402
+
+
+def grid_points(rng, n, dim, dup_from=None):
+    """Points on an integer grid (exact squared distances, so many exact ties), some of them
+    copies of earlier rows (duplicates)."""
+    p = rng.integers(-3, 4, size=(n, dim)).astype(np.float64)
+    if dup_from is not None and len(dup_from) and n:
+        take = rng.random(n) < 0.3
+        p[take] = dup_from[rng.integers(0, len(dup_from), int(take.sum()))]
+    return p
+
+
+def brute_knn(queries, reference, kk):
+    """kk nearest by exact squared distance (integer grid), ties to the lower index: (m, kk)
+    distances and indices."""
+    d2 = ((queries[:, None, :] - reference[None, :, :]) ** 2).sum(axis=-1)
+    idx = np.broadcast_to(np.arange(len(reference)), d2.shape)
+    order = np.lexsort((idx, d2), axis=1)[:, :kk]
+    return np.sqrt(np.take_along_axis(d2, order, axis=1)), order
+
+
+@pytest.mark.parametrize("dim", [3, 4])
+@pytest.mark.parametrize("rebuild_rows", [1, 7, 64])
+def test_growing_knn_same_neighbours_as_brute_force_with_ties_and_duplicates(dim, rebuild_rows, rng):
+    index = GrowingKnn(dim, rebuild_rows=rebuild_rows)
+    points = np.zeros((0, dim))
+    for step in range(12):
+        new = grid_points(rng, int(rng.integers(0, 25)), dim, points)
+        index.extend(new)
+        points = np.concatenate([points, new])
+        extra = grid_points(rng, int(rng.integers(0, 10)), dim, points)
+        ref = np.concatenate([extra, points])
+        if not len(ref):
+            continue
+        queries = np.concatenate([ref[rng.integers(0, len(ref), 6)], grid_points(rng, 3, dim)])
+        kk = int(rng.integers(1, min(20, len(ref)) + 1))
+        dist, idx = index.query(queries, kk, extra if len(extra) else None)
+        want_d, want_i = brute_knn(queries, ref, kk)
+        assert dist.tobytes() == want_d.tobytes(), step
+        d_all = np.sqrt(((queries[:, None, :] - ref[None, :, :]) ** 2).sum(axis=-1))
+        for row in range(len(queries)):
+            last = want_d[row, -1]
+            inner = idx[row][dist[row] < last]
+            assert np.array_equal(inner, want_i[row][want_d[row] < last])  # same neighbours, same order
+            # at the k-th distance any of the tied points is a neighbour (ties to the lower index
+            # within what the trees return); none is repeated, and each really is at that distance
+            tied = idx[row][dist[row] == last]
+            assert len(set(tied)) == len(tied) and np.all(d_all[row, tied] == last)
+            assert np.all(np.diff(tied) > 0)
+        # and bit for bit the distances of one k-d tree over everything
+        tree_d, _ = nov_mod._knn_kdtree(queries, ref, kk)
+        assert dist.tobytes() == tree_d.tobytes()
+    assert index.points.shape == points.shape and np.array_equal(index.points, points)
+
+
+@pytest.mark.parametrize("dim", [3, 4])
+@pytest.mark.parametrize("grid", [True, False])
+def test_growing_novelty_bit_identical_to_novelty(dim, grid, rng):
+    """Against today's k-d tree novelty (one tree over everything) on a growing set: self rows
+    excluded by index, duplicates, fewer than k points, external queries."""
+    index = GrowingKnn(dim, rebuild_rows=16)
+    points = np.zeros((0, dim))
+    for step in range(25):
+        n_new = int(rng.integers(0, 12))
+        new = grid_points(rng, n_new, dim, points) if grid else rng.normal(size=(n_new, dim))
+        index.extend(new)
+        points = np.concatenate([points, new])
+        extra = grid_points(rng, int(rng.integers(0, 8)), dim, points)
+        ref = np.concatenate([extra, points])
+        for k in (1, 4, 15):
+            own = np.concatenate([np.arange(len(extra)), len(extra) + rng.integers(0, len(points), 4)]) \
+                if len(points) else np.arange(len(extra))
+            got = growing_novelty(index, ref[own], own, k, extra if len(extra) else None)
+            want = novelty(ref[own], ref, k, own, "kdtree")
+            assert got.tobytes() == want.tobytes(), (step, k)
+            np.testing.assert_allclose(got, reference_novelty(ref[own], ref, k, own), rtol=1e-12, atol=1e-12)
+            outside = grid_points(rng, 3, dim)
+            got = growing_novelty(index, outside, np.full(3, -1), k, extra if len(extra) else None)
+            assert got.tobytes() == novelty(outside, ref, k, None, "kdtree").tobytes()
+
+
+def test_growing_knn_rows_of_one_query_do_not_depend_on_the_batch(rng):
+    """A success's novelty is recomputed alone or with others: the bits must not change."""
+    index = GrowingKnn(4, rebuild_rows=50)
+    index.extend(rng.normal(size=(300, 4)))
+    index.extend(rng.normal(size=(30, 4)))
+    all_rows = np.arange(len(index))
+    together = growing_novelty(index, index.points, all_rows, 15)
+    alone = np.concatenate([growing_novelty(index, index.points[i : i + 1], all_rows[i : i + 1], 15)
+                            for i in range(0, len(index), 37)])
+    assert alone.tobytes() == together[::37].tobytes()
+
+
+def test_growing_knn_errors_and_empty(rng):
+    index = GrowingKnn(3)
+    assert len(index) == 0 and growing_novelty(index, np.zeros((2, 3)), np.full(2, -1)).tolist() == [np.inf] * 2
+    with pytest.raises(ValueError, match="kk"):
+        index.query(np.zeros((1, 3)), 1)
+    index.extend(np.zeros((0, 3)))
+    index.extend(np.ones((1, 3)))
+    assert growing_novelty(index, np.ones((1, 3)), np.array([0]))[0] == np.inf  # alone: isolated

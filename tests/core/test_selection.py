@@ -138,3 +138,17 @@ def test_success_archive():
     b = SuccessArchive(5)
     b.load_state_dict(a.state_dict())
     assert np.array_equal(b.genomes, a.genomes) and np.array_equal(b.outcomes.b1, a.outcomes.b1)
+
+
+def test_top_novel_equals_most_novel_with_ties_nan_and_inf():
+    from e2r.core.selection import top_novel
+
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        size = int(rng.integers(0, 60))
+        v = rng.integers(0, 6, size).astype(float)  # many ties
+        v[rng.random(size) < 0.2] = np.nan
+        v[rng.random(size) < 0.05] = np.inf
+        for n in (0, 1, 3, 10, 59, 100):
+            got, want = top_novel(v, n), most_novel(v, n)
+            assert got.dtype == want.dtype and np.array_equal(got, want), (v, n)

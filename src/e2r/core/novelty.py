@@ -164,8 +164,10 @@ class GrowingKnn:
     a small one over the rest, rebuilt when rows arrive or when a query brings ``extra`` points
     (e.g. the current population). A query asks every tree for its kk nearest and merges them.
     A (query, point) distance comes from the same cKDTree routine whichever tree holds the point,
-    so the merged kk distances are bit-identical to those of one tree over all points;
-    neighbours are ordered by (distance, index): ties go to the lower index.
+    so the merged kk distances are bit-identical to those of one tree over all points, and so is
+    every novelty computed from them. Neighbours come ordered by (distance, index); where several
+    points tie at the kk-th distance, which of them are returned is the trees' choice (as with
+    one tree), and no distance depends on it.
     """
 
     def __init__(self, dim: int, rebuild_rows: int = REBUILD_ROWS) -> None:
@@ -227,8 +229,17 @@ class GrowingKnn:
             i = i.reshape(len(queries), -1)
             i = np.where(i >= n_extra, i + self._n_big, i)  # recent rows come after the extra ones
             parts.append((d, i))
-        dist = np.concatenate([d.reshape(len(queries), -1) for d, _ in parts], axis=1)
-        idx = np.concatenate([i.reshape(len(queries), -1) for _, i in parts], axis=1).astype(np.int64)
+        m = len(queries)
+        if len(parts) == 1:
+            dist, idx = (np.ascontiguousarray(a.reshape(m, -1)) for a in parts[0])
+            idx = idx.astype(np.int64, copy=False)
+            rows = np.nonzero((dist[:, 1:] == dist[:, :-1]).any(axis=1))[0]  # ties: lower index first
+            if len(rows):
+                order = np.lexsort((idx[rows], dist[rows]), axis=1)
+                idx[rows] = np.take_along_axis(idx[rows], order, axis=1)
+            return dist, idx
+        dist = np.concatenate([d.reshape(m, -1) for d, _ in parts], axis=1)
+        idx = np.concatenate([i.reshape(m, -1) for _, i in parts], axis=1).astype(np.int64, copy=False)
         order = np.lexsort((idx, dist), axis=1)[:, :kk]
         return (np.ascontiguousarray(np.take_along_axis(dist, order, axis=1)),
                 np.ascontiguousarray(np.take_along_axis(idx, order, axis=1)))
