@@ -1,4 +1,4 @@
-"""Command line: ``e2r robots | objects | rollout | run | compare | plot | replay | assets import-object``.
+"""Command line: ``e2r robots | objects | rollout | run | compare | robustness | select | plot | replay | assets import-object``.
 
 User errors print one line (``e2r: error: ...``) and exit with status 2, without a traceback.
 """
@@ -232,6 +232,40 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _set_assets(args: argparse.Namespace) -> None:
+    if getattr(args, "assets", None) is not None:  # tasks are built with make_task(robot, object): $E2R_ASSETS
+        from e2r.specs import ASSETS_ENV, asset_folders
+
+        os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from e2r.robustness import parse_criteria, parse_trials, robustness
+
+    _set_assets(args)
+    crits = parse_criteria(args.criteria)
+    trials = parse_trials(args.trials, crits)
+    try:
+        res = robustness(args.dir, crits, trials, seed=args.seed, sample=args.sample, executor=args.executor,
+                         workers=_workers(args), scheduler=args.scheduler, chunk_size=args.chunk_size,
+                         force=args.force, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"e2r: interrupted; finished trials are saved in {args.dir}/robustness.npz: run the same command "
+              "again to resume", file=sys.stderr)
+        return 130
+    print(json.dumps(res))
+    return 0
+
+
+def _cmd_select(args: argparse.Namespace) -> int:
+    from e2r.robustness import select
+
+    res = select(args.dir, args.k, args.out, min_robustness=args.min_robustness, criterion=args.criterion,
+                 force=args.force)
+    print(json.dumps(res))
+    return 0
+
+
 def _check_names(robots: list[str], objects: list[str]) -> None:
     """Fail before any run on an unknown robot/object or a missing model file."""
     from e2r.task import make_task
@@ -343,6 +377,37 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--no-report", action="store_true", help="run, but do not write the report")
     cp.add_argument("--no-progress", action="store_true", help="no progress bar")
     cp.set_defaults(func=_cmd_compare)
+    rb = sub.add_parser("robustness", help="score every success of a run under perturbations (domain randomization, "
+                                           "shake, gripper opening)",
+                        description="Re-evaluates the successes of a run directory under the authors' domain "
+                                    "randomization criteria (osdr: object pose, jsdr: arm-target noise, fdr: friction, "
+                                    "mdr: all three), a shake-and-pull test and the opening test (open: 1 when the "
+                                    "object falls, i.e. a squeeze grasp). Writes DIR/robustness.npz and .json; "
+                                    "resumable: run the same command again to continue or to add trials.")
+    rb.add_argument("dir", metavar="DIR", help="run directory (e2r run --out)")
+    rb.add_argument("--criteria", default=None, help="comma-separated, from osdr,jsdr,fdr,mdr,shake,open (default: all)")
+    rb.add_argument("--trials", default=None, metavar="N|NAME=N,...",
+                    help="trials per criterion (default: the authors' 200/200/50/100, 1 for shake and open)")
+    rb.add_argument("--seed", type=int, default=0, help="seed of the perturbations (default 0)")
+    rb.add_argument("--sample", type=int, default=None, metavar="K", help="score K successes drawn at random (seeded)")
+    rb.add_argument("--force", action="store_true", help="discard the scores already in DIR and start again")
+    rb.add_argument("--assets", default=None, help=assets_help)
+    rb.add_argument("--no-progress", action="store_true", help="no progress line")
+    _executor_args(rb)
+    rb.set_defaults(func=_cmd_robustness)
+    se = sub.add_parser("select", help="the K most diverse grasps among the robust ones, as a run directory",
+                        description="Farthest-point sampling on the approach and prehension descriptors (b2..b5 and "
+                                    "the contact point) among the grasps scoring >= --min-robustness on --criterion; "
+                                    "writes a run directory (repertoire, config, summary, scores) that replay, plot "
+                                    "and export read.")
+    se.add_argument("dir", metavar="DIR", help="run directory with robustness scores (e2r robustness DIR)")
+    se.add_argument("--k", type=int, required=True, help="grasps to select")
+    se.add_argument("--min-robustness", dest="min_robustness", type=float, default=0.8,
+                    help="minimum score (default 0.8; 0: diversity alone, no scores needed)")
+    se.add_argument("--criterion", default="mdr", help="score used (default mdr)")
+    se.add_argument("--out", required=True, metavar="SUBDIR", help="output run directory (relative: inside DIR)")
+    se.add_argument("--force", action="store_true", help="overwrite a non-selection directory")
+    se.set_defaults(func=_cmd_select)
     from e2r.replay import add_replay_parser
     from e2r.report import add_plot_parser
 

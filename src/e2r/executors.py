@@ -41,7 +41,7 @@ _FIELDS = [f.name for f in fields(Outcomes)]
 
 
 def _put_row(out: Outcomes, i: int, one: Outcomes, j: int = 0) -> None:
-    for name in _FIELDS:
+    for name in (_FIELDS if type(out) is Outcomes else [f.name for f in fields(out)]):
         getattr(out, name)[i] = getattr(one, name)[j]
 
 
@@ -52,7 +52,8 @@ def _batch(task, genomes: np.ndarray, chunk_size: int | None, workers: int) -> t
     n = len(g)
     size = chunk_size or max(1, math.ceil(n / (4 * workers)))
     idx = np.arange(n)
-    return g, empty_outcomes(n, task.controller.T), [idx[a : a + size] for a in range(0, n, size)]
+    empty = getattr(task, "empty_outcomes", empty_outcomes)  # a task may return an Outcomes subclass
+    return g, empty(n, task.controller.T), [idx[a : a + size] for a in range(0, n, size)]
 
 
 class _Executor:

@@ -129,11 +129,12 @@ class Outcomes:
         """Rows ``idx`` (an int, slice, index array or mask) as a new Outcomes."""
         if isinstance(idx, (int, np.integer)):
             idx = [int(idx)]
-        return Outcomes(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+        return type(self)(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
 
     @staticmethod
     def concatenate(parts: list["Outcomes"]) -> "Outcomes":
-        return Outcomes(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Outcomes)})
+        cls = type(parts[0]) if parts else Outcomes  # a subclass (e.g. PerturbedOutcomes) keeps its fields
+        return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)})
 
     def row(self, i: int) -> dict:
         """JSON-ready summary of rollout ``i`` (what ``e2r rollout`` prints)."""

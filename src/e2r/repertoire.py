@@ -25,6 +25,7 @@ run's robot, object, algorithm and seed.
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +33,8 @@ import numpy as np
 
 from e2r.errors import E2RError
 from e2r.storage import write_json
+
+log = logging.getLogger(__name__)
 
 FORMAT = "e2r.repertoire/1"
 _ROW_FIELDS = ("t_touch", "t_close", "b1", "b2", "b3", "b4", "b5", "contact_point", "lift", "table_contact")
@@ -59,12 +62,42 @@ def save_repertoire(out_dir: str | Path, successes, meta: dict) -> None:
     write_json(out / "repertoire.json", {"format": FORMAT, "n": n, "fields": sorted(arrays), **meta})
 
 
+def subset_arrays(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, np.ndarray]:
+    """The repertoire arrays of successes ``idx`` (in that order), paths re-concatenated."""
+    idx = np.asarray(idx, np.int64).reshape(-1)
+    off = np.asarray(arrays["ee_path_offsets"], np.int64)
+    n = len(off) - 1
+    out = {k: np.asarray(v)[idx] for k, v in arrays.items()
+           if k not in ("ee_path", "ee_path_offsets") and np.ndim(v) >= 1 and len(v) == n}
+    lengths = off[idx + 1] - off[idx]
+    new_off = np.zeros(len(idx) + 1, np.int64)
+    new_off[1:] = np.cumsum(lengths)
+    rows = np.concatenate([np.arange(off[i], off[i + 1]) for i in idx]) if len(idx) else np.zeros(0, np.int64)
+    out["ee_path"] = np.asarray(arrays["ee_path"]).reshape(-1, 3)[rows]
+    out["ee_path_offsets"] = new_off
+    return out
+
+
+def save_arrays(out_dir: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Write repertoire ``arrays`` (the module table's keys) and ``meta`` into ``out_dir``."""
+    out = Path(out_dir)
+    n = len(arrays["ee_path_offsets"]) - 1
+    tmp = out / "repertoire.npz.tmp"
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    tmp.replace(out / "repertoire.npz")
+    meta = {k: v for k, v in meta.items() if k not in ("format", "n", "fields")}
+    write_json(out / "repertoire.json", {"format": FORMAT, "n": n, "fields": sorted(arrays), **meta})
+
+
 @dataclass
 class Repertoire:
     """A loaded repertoire: ``arrays`` (see the module table) and ``meta`` (repertoire.json)."""
 
     arrays: dict[str, np.ndarray]
     meta: dict
+    robustness: object = None
+    """The run's :class:`e2r.robustness.Robustness` (``e2r robustness``), or None when not computed."""
 
     def __len__(self) -> int:
         return int(self.meta["n"])
@@ -94,4 +127,11 @@ def load_repertoire(run_dir: str | Path) -> Repertoire:
         raise E2RError(f"the repertoire in {d} is corrupt ({exc})") from None
     if meta.get("format") != FORMAT:
         raise E2RError(f"{d}/repertoire.json has format {meta.get('format')!r}, expected {FORMAT!r}")
-    return Repertoire(arrays, meta)
+    from e2r.robustness import load_robustness
+
+    try:
+        rob = load_robustness(d)
+    except E2RError as exc:  # the repertoire itself is fine: load it, say why its scores are not there
+        log.warning("%s", exc)
+        rob = None
+    return Repertoire(arrays, meta, rob)

@@ -62,7 +62,8 @@ TEST_KEYS = ("repertoire_size", "ac", "gc")
 """Metrics compared by the E2R-vs-baseline Mann-Whitney U tests."""
 CSV_COLUMNS = ("robot", "object", "algo", "seed", "status", "reason", "budget", "rollouts", "repertoire_size",
                "success", "ac", "gc", "gc_fraction", "n_surface_voxels", "gc_off_surface", "first_success_rollouts",
-               "excluded_after_budget", "logged_ac", "logged_gc", "logged_gc_fraction", "wall_s", "dir")
+               "excluded_after_budget", "logged_ac", "logged_gc", "logged_gc_fraction", "robust_criterion",
+               "robust_scored", "robust_mean", "robust_share", "robust_count", "robust_diverse", "wall_s", "dir")
 REFERENCE = "e2r"
 
 
@@ -260,9 +261,44 @@ def evaluate_run(d: Path | str, geom: Geometry | Callable[[], Geometry], budget:
         "first_success_rollouts": metrics.rollouts_to_first_success(sub["rollout_index"]),
         "excluded_after_budget": int((~keep).sum()), **_logged(d, budget), "wall_s": s.get("wall_s"),
     }
+    rob, scores = _run_robustness(rep, keep)
+    record.update(rob)
     grid = checkpoint_grid(budget) if grid is None else np.asarray(grid, np.int64)
-    extra = {"curve": _curves(sub, grid, geom), "paths": _sample_paths(sub, rng or np.random.default_rng(0))}
+    extra = {"curve": _curves(sub, grid, geom), "paths": _sample_paths(sub, rng or np.random.default_rng(0)),
+             "robustness": scores}
     return record, extra
+
+
+ROBUSTNESS_CRITERIA = ("mdr", "osdr", "jsdr", "fdr")
+"""The score the report uses: the first of these a run has (``e2r robustness``)."""
+ROBUSTNESS_KEYS = ("robust_criterion", "robust_scored", "robust_mean", "robust_share", "robust_count", "robust_diverse")
+
+
+def _run_robustness(rep, keep: np.ndarray) -> tuple[dict, np.ndarray | None]:
+    """Robustness of a run's successes within the budget (``keep``): ``robust_criterion``,
+    ``robust_scored`` (grasps with a score), ``robust_mean``, ``robust_share`` (share of the scored
+    grasps at or above :data:`e2r.robustness.ROBUST`), ``robust_count`` (how many) and
+    ``robust_diverse`` (1 cm contact voxels of the robust grasps: robust grasps that touch the object
+    in different places), and the scores ``(m,)``; all None without a robustness file."""
+    from e2r.robustness import ROBUST
+
+    out: dict[str, Any] = {k: None for k in ROBUSTNESS_KEYS}
+    rb = getattr(rep, "robustness", None)
+    if rb is None:
+        return out, None
+    crit = next((c for c in ROBUSTNESS_CRITERIA if f"{c}_score" in rb.arrays), None)
+    if crit is None:
+        return out, None
+    score = rb.score(crit, len(keep))
+    ok = keep & np.isfinite(score)
+    if not ok.any():
+        return {**out, "robust_criterion": crit, "robust_scored": 0}, None
+    robust = ok & (np.nan_to_num(score, nan=-1.0) >= ROBUST)
+    cp = np.asarray(rep.contact_point, np.float64).reshape(-1, 3)[robust]
+    out.update(robust_criterion=crit, robust_scored=int(ok.sum()), robust_mean=float(score[ok].mean()),
+               robust_share=float(robust.sum() / ok.sum()), robust_count=int(robust.sum()),
+               robust_diverse=int(metrics.grasp_coverage(cp)["count"]))
+    return out, score[ok]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -297,7 +333,8 @@ def aggregate(records: list[dict]) -> dict:
     out: dict[str, Any] = {"n_runs": len(ok), "n_missing": len(records) - len(ok),
                            "missing_seeds": [r["seed"] for r in records if r["status"] != "ok"]}
     if not ok:
-        out.update({"run_success": None, **{k: None for k in METRIC_KEYS}, "first_success_rollouts": None})
+        out.update({"run_success": None, **{k: None for k in METRIC_KEYS}, "first_success_rollouts": None,
+                    "robustness": None})
         return out
     k = sum(bool(r["success"]) for r in ok)
     lo, hi = metrics.wilson_interval(k, len(ok), CONFIDENCE)
@@ -307,6 +344,14 @@ def aggregate(records: list[dict]) -> dict:
     found = [r["first_success_rollouts"] for r in ok if r["first_success_rollouts"] is not None]
     out["first_success_rollouts"] = {"median": float(statistics.median(found)) if found else None,
                                      "n_found": len(found), "n": len(ok)}
+    scored = [r for r in ok if r.get("robust_scored")]
+    out["robustness"] = None if not scored else {
+        "criterion": "/".join(sorted({r["robust_criterion"] for r in scored})), "n_runs": len(scored),
+        "grasps": sum(r["robust_scored"] for r in scored),
+        "mean": _mean_ci([r["robust_mean"] for r in scored], (0.0, 1.0)),
+        "share": _mean_ci([r["robust_share"] for r in scored], (0.0, 1.0)),
+        "count": _mean_ci([float(r["robust_count"]) for r in scored], (0.0, math.inf)),
+        "diverse": _mean_ci([float(r["robust_diverse"]) for r in scored], (0.0, math.inf))}
     return out
 
 
@@ -474,11 +519,46 @@ def _fig3(tables: dict[str, dict[str, dict]], robot: str):
     return fig
 
 
+def _fig5(scores: dict[str, dict[str, list[np.ndarray]]], robot: str, criterion: str):
+    """Per object (panel), per algorithm: the per-grasp robustness scores pooled over seeds (box and
+    points), with the share at or above the robust threshold; None without scores."""
+    from matplotlib.figure import Figure
+
+    from e2r.robustness import ROBUST
+    from e2r.viz import _colors
+
+    scores = {o: {a: v for a, v in t.items() if v and sum(len(x) for x in v)} for o, t in scores.items()}
+    scores = {o: t for o, t in scores.items() if t}
+    if not scores:
+        return None
+    fig = Figure(figsize=(1.0 + 1.6 * max(len(t) for t in scores.values()) * len(scores), 4.2), layout="constrained")
+    axes = fig.subplots(1, len(scores), squeeze=False)[0]
+    rng = np.random.default_rng(0)
+    for ax, (obj, table) in zip(axes, scores.items()):
+        algos = list(table)
+        colors = _colors(algos)
+        data = [np.concatenate(table[a]) for a in algos]
+        ax.boxplot(data, positions=range(len(algos)), widths=0.5, showfliers=False, medianprops={"color": "k"})
+        for i, (a, v) in enumerate(zip(algos, data)):
+            ax.scatter(i + rng.uniform(-0.18, 0.18, len(v)), v, s=9, alpha=0.5, color=colors[a], linewidths=0)
+            ax.text(i, 1.04, f"{100 * np.mean(v >= ROBUST):.0f} % ≥ {ROBUST}\n({len(v)} grasps)", ha="center",
+                    va="bottom", fontsize=8)
+        ax.axhline(ROBUST, color="0.5", lw=0.8, ls="--")
+        ax.set_xticks(range(len(algos)), [_label(a) for a in algos])
+        ax.set_ylim(-0.05, 1.22)
+        ax.set_ylabel(f"{criterion} score (success fraction per grasp)")
+        ax.set_title(obj)
+    fig.suptitle(f"{robot}: per-grasp robustness, pooled over seeds")
+    return fig
+
+
 def fig_names(c: Campaign) -> dict[str, str]:
-    """Figure file names of a campaign, keyed ``fig1/<robot>/<object>``, ``fig3/<robot>``, ``fig4/...``."""
+    """Figure file names of a campaign, keyed ``fig1/<robot>/<object>``, ``fig3/<robot>``, ``fig4/...``,
+    ``fig5/<robot>`` (robustness, written only when runs have scores)."""
     out = {}
     for robot in c.robots:
         out[f"fig3/{robot}"] = f"fig3_success_{robot}.png"
+        out[f"fig5/{robot}"] = f"fig5_robustness_{robot}.png"
         for obj in c.objects:
             out[f"fig1/{robot}/{obj}"] = f"fig1_paths_{robot}_{obj}.png"
             out[f"fig4/{robot}/{obj}"] = f"fig4_coverage_{robot}_{obj}.png"
@@ -513,6 +593,17 @@ def write_figures(out: Path, c: Campaign, data: _Data) -> dict[str, Path]:
         fig = _fig3(tables, robot)
         if fig is not None:
             written[f"fig3/{robot}"] = _save(fig, out / names[f"fig3/{robot}"])
+        rob: dict[str, dict[str, list[np.ndarray]]] = {}
+        crits = set()
+        for obj in c.objects:
+            for algo in c.algos:
+                keys = [(robot, obj, algo, s) for s in c.seeds if (robot, obj, algo, s) in ok]
+                got = [data.extras[k].get("robustness") for k in keys]
+                crits |= {ok[k]["robust_criterion"] for k, g in zip(keys, got) if g is not None}
+                rob.setdefault(obj, {})[algo] = [g for g in got if g is not None]
+        fig = _fig5(rob, robot, "/".join(sorted(crits)))
+        if fig is not None:
+            written[f"fig5/{robot}"] = _save(fig, out / names[f"fig5/{robot}"])
     return written
 
 
@@ -625,6 +716,24 @@ def _markdown(out: Path, c: Campaign, data: _Data, cells: list[dict], tests: lis
             lines.append("")
         elif REFERENCE not in c.algos:
             lines += ["No significance tests: E2R is not in this campaign.", ""]
+        rcells = [cell for cell in cells if cell["robot"] == robot and cell.get("robustness")]
+        if rcells:
+            lines += ["### Robustness (e2r robustness)", "",
+                      "Per-grasp score = share of perturbed re-evaluations that still succeed (criterion named; mdr: "
+                      "object pose, arm-target noise and friction together). Mean over the scored runs [95 % "
+                      "Student-t]; robust = score >= 0.8; robust & diverse = 1 cm contact voxels of the robust "
+                      "grasps (robust grasps that touch the object in different places).", "",
+                      "| object | algorithm | criterion | runs scored | grasps scored | mean score | share >= 0.8 "
+                      "| robust grasps | robust & diverse (voxels) |",
+                      "|---|---|---|---|---|---|---|---|---|"]
+            for cell in rcells:
+                rb = cell["robustness"]
+                lines.append(f"| {cell['object']} | {_label(cell['algo'])} | {rb['criterion']} | {rb['n_runs']} | "
+                             f"{rb['grasps']} | {_ci(rb['mean'], 2)} | {_ci(rb['share'], 1, 100)} % | "
+                             f"{_ci(rb['count'], 1)} | {_ci(rb['diverse'], 1)} |")
+            lines.append("")
+            if figs is not None and f"fig5/{robot}" in figs:
+                lines += [f"![Robustness, {robot}: per-grasp scores by algorithm]({names[f'fig5/{robot}']})", ""]
         if figs is not None:
             key = f"fig3/{robot}"
             if key in figs:

@@ -19,6 +19,7 @@ from e2r.controller import controller_for
 from e2r.errors import AssetError, E2RError
 from e2r.assets import check_model
 from e2r.outcome import Outcomes, apply_eligibility, canonical_quaternion, empty_outcomes
+from e2r.perturb import Perturbation, PerturbedOutcomes, empty_perturbed
 from e2r.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
 
 log = logging.getLogger(__name__)
@@ -194,6 +195,10 @@ class World:
         elif o.inertia_diagonal is not None:
             kw["localInertiaDiagonal"] = list(o.inertia_diagonal)
         pb.changeDynamics(body, -1, physicsClientId=c, **kw)
+        d = pb.getDynamicsInfo(body, -1, physicsClientId=c)  # the settled scene's dynamics, put back after a perturbation
+        self._obj_dynamics = {"mass": d[0], "lateralFriction": d[1], "localInertiaDiagonal": list(d[2]),
+                              "rollingFriction": d[6], "spinningFriction": d[7]}
+        self._dynamics_changed = False
         # model-frame <- inertial-frame transform, to express contact points in the model frame
         self._obj_inertial = (tuple(info[3]), tuple(info[4]))
         self._spawn_com, self._spawn_orn = (np.array(v) for v in pb.getBasePositionAndOrientation(body, physicsClientId=c))
@@ -340,8 +345,8 @@ class World:
 
     # ------------------------------------------------------------------------------------------
     # rollouts
-    def reset(self) -> None:
-        """Restore the settled scene and re-send the initial motor targets.
+    def reset(self, perturbation: Perturbation | None = None) -> None:
+        """Restore the settled scene and re-send the initial motor targets, then apply ``perturbation``.
 
         ``restoreState`` alone is not enough for bit-identical rollouts: contact manifolds that did
         not exist in the saved state (e.g. a mug still held by the gripper) survive it and change
@@ -350,19 +355,73 @@ class World:
         saved ones in a fixed order.
         """
         c = self.cid
+        if self._dynamics_changed:  # a perturbed rollout changed the object's dynamics: put them back
+            pb.changeDynamics(self.obj, -1, physicsClientId=c, **self._obj_dynamics)
+            self._dynamics_changed = False
         for k, body in enumerate((self.obj, self.robot)):
             pb.resetBasePositionAndOrientation(body, [1000.0 + 100.0 * k, 1000.0, 1000.0], [0, 0, 0, 1], physicsClientId=c)
         pb.performCollisionDetection(physicsClientId=c)
         pb.restoreState(self._state, physicsClientId=c)
         self._send_initial_targets()
+        if perturbation is not None:
+            self._apply_perturbation(perturbation)
 
-    def evaluate(self, genomes: np.ndarray) -> Outcomes:
-        """Roll out a (n, d) batch of genomes; see :class:`e2r.outcome.Outcomes`."""
+    def _apply_perturbation(self, p: Perturbation) -> None:
+        """Change the restored scene as ``p`` says (object pose and dynamics, initial arm joints)."""
+        c, obj = self.cid, self.obj
+        if p.object_offset is not None or p.object_rotation is not None:
+            pos, orn = pb.getBasePositionAndOrientation(obj, physicsClientId=c)
+            if p.object_offset is not None:
+                pos = [a + b for a, b in zip(pos, p.object_offset)]
+            if p.object_rotation is not None:  # as the authors: Euler angles of the pose plus the offsets
+                euler = [a + b for a, b in zip(pb.getEulerFromQuaternion(orn), p.object_rotation)]
+                orn = pb.getQuaternionFromEuler(euler)
+            pb.resetBasePositionAndOrientation(obj, pos, orn, physicsClientId=c)
+        if p.changes_dynamics:
+            nominal = self._obj_dynamics
+            kw = {}
+            for key, name in (("lateralFriction", "lateral_friction"), ("rollingFriction", "rolling_friction"),
+                              ("spinningFriction", "spinning_friction")):
+                if getattr(p, name) is not None:
+                    kw[key] = float(getattr(p, name))
+            if p.mass_scale is not None:
+                kw["mass"] = nominal["mass"] * p.mass_scale
+                kw["localInertiaDiagonal"] = [v * p.mass_scale for v in nominal["localInertiaDiagonal"]]
+            pb.changeDynamics(obj, -1, physicsClientId=c, **kw)
+            self._dynamics_changed = True
+        if p.joint_offset is not None:
+            if len(p.joint_offset) > len(self._arm_ids):
+                raise E2RError(f"perturbation joint_offset has {len(p.joint_offset)} values; robot "
+                               f"{self.robot_spec.name!r} has {len(self._arm_ids)} arm joints")
+            for j, q0, dq in zip(self._arm_ids, self.robot_spec.initial_arm, p.joint_offset):
+                pb.resetJointState(self.robot, j, q0 + dq, physicsClientId=c)
+
+    def object_dynamics(self) -> tuple[float, float, float, float]:
+        """The object's (mass kg, lateral, rolling, spinning friction) in force now."""
+        d = pb.getDynamicsInfo(self.obj, -1, physicsClientId=self.cid)
+        return float(d[0]), float(d[1]), float(d[6]), float(d[7])
+
+    def evaluate(self, genomes: np.ndarray, perturbations: list[Perturbation | None] | None = None) -> Outcomes:
+        """Roll out a (n, d) batch of genomes; see :class:`e2r.outcome.Outcomes`.
+
+        ``perturbations`` (one per genome, None entries allowed): each rollout is perturbed after the
+        restore (:mod:`e2r.perturb`) and the result is a :class:`e2r.perturb.PerturbedOutcomes`
+        recording what was applied.
+        """
         g = self.controller.check(genomes)
-        out = empty_outcomes(len(g), self.controller.T)
-        for i in range(len(g)):
-            self._rollout(g[i], out, i)
-        return apply_eligibility(out)
+        if perturbations is None:
+            out = empty_outcomes(len(g), self.controller.T)
+            for i in range(len(g)):
+                self._rollout(g[i], out, i)
+            return apply_eligibility(out)
+        if len(perturbations) != len(g):
+            raise E2RError(f"{len(perturbations)} perturbations for {len(g)} genomes; give one per genome (or None)")
+        pout = empty_perturbed(len(g), self.controller.T)
+        for i, p in enumerate(perturbations):
+            self._rollout(g[i], pout, i, perturbation=p)
+            if p is not None:
+                pout.perturbation[i] = p.record(*self.object_dynamics())
+        return apply_eligibility(pout)
 
     def rollout_one(self, genome: np.ndarray, on_step: Callable[[int], None] | None = None) -> Outcomes:
         """Roll out one genome (d,) (checked and clipped); a 1-row Outcomes, like :meth:`evaluate`.
@@ -379,10 +438,11 @@ class World:
         return apply_eligibility(out)
 
     def _rollout(self, genome: np.ndarray, out: Outcomes, i: int, record: list | None = None,
-                 on_step: Callable[[int], None] | None = None) -> int:
+                 on_step: Callable[[int], None] | None = None, perturbation: Perturbation | None = None) -> int:
         """One rollout of a clipped genome; writes row ``i`` of ``out`` and returns the number of
         physics steps taken. ``record`` collects the motor commands sent at each control step (for
-        the bare-stepping benchmark); ``on_step`` is the per-step hook of :meth:`rollout_one`."""
+        the bare-stepping benchmark); ``on_step`` is the per-step hook of :meth:`rollout_one`;
+        ``perturbation`` is applied after the restore (its arm noise at every control step)."""
         c, body, obj = self.cid, self.robot, self.obj
         plan = self.controller.plan(genome)
         T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.T // 2
@@ -391,7 +451,9 @@ class World:
         arm, grip = plan.arm, plan.grip
         path = out.ee_path[i]
         self._g_target_closed = self._g_closed if plan.primitive < 0 else self._g_closed_by_primitive[plan.primitive]
-        self.reset()
+        self.reset(perturbation)
+        noise = None if perturbation is None else perturbation.arm_noise_array(T, len(self._arm_ids))
+        target = np.array(self.robot_spec.initial_arm, dtype=np.float64)
         t_touch = -1
         table_contact = False
         resting_at_close = False
@@ -408,7 +470,13 @@ class World:
                 if record is not None:
                     record.append(("arm", t, frozen.copy()))
             q = arm[t]
-            if not np.isnan(q[0]):
+            if noise is not None:  # noisy targets at every control step, frozen ones included
+                if t == plan.t_close:
+                    target = frozen
+                if not np.isnan(q[0]):
+                    target = q
+                self._send_arm(target + noise[t])
+            elif not np.isnan(q[0]):
                 self._send_arm(q)
                 if record is not None:
                     record.append(("arm", t, q))
@@ -471,6 +539,62 @@ class World:
         out.b3[i] = canonical_quaternion(out.b3[i])
         out.b5[i] = canonical_quaternion(out.b5[i])
         return T * k + (self._hold_steps if held else 0)
+
+    # ------------------------------------------------------------------------------------------
+    # tests after the hold (the scene is where the rollout left it: the object held, arm frozen)
+    def _arm_now(self) -> np.ndarray:
+        return np.array([s[0] for s in pb.getJointStates(self.robot, self._arm_ids, physicsClientId=self.cid)])
+
+    def shake(self, amplitude: float, period_s: float, cycles: int, pull: float, pull_s: float,
+              directions: np.ndarray) -> bool:
+        """Shake then pull the held object; True when it is still held after every phase.
+
+        Wrist shake: the last three arm joints oscillate about where they are, ``amplitude`` rad,
+        ``period_s`` s, ``cycles`` periods (phases 0, 1/3, 2/3 of a period; the joints' velocity caps
+        apply). Pulls: a force of ``pull`` times the object's weight (N) on its centre of mass along
+        each row of ``directions`` (m, 3; unit vectors) for ``pull_s`` s each, arm frozen.
+        """
+        c, k = self.cid, self.robot_spec.sim_steps_per_control
+        here = self._arm_now()
+        n_ctrl = int(round(cycles * period_s / self._control_dt))
+        wrist = np.arange(max(0, len(here) - 3), len(here))
+        for t in range(n_ctrl):
+            q = here.copy()
+            phase = 2.0 * math.pi * (t + 1) * self._control_dt / period_s
+            q[wrist] += amplitude * np.sin(phase + 2.0 * math.pi * np.arange(len(wrist)) / 3.0)
+            self._send_arm(q)
+            for _ in range(k):
+                pb.stepSimulation(physicsClientId=c)
+        self._send_arm(here)
+        for _ in range(int(round(0.25 / self.sim.time_step))):  # back to where it was
+            pb.stepSimulation(physicsClientId=c)
+        if not self._grasped():
+            return False
+        weight = self.object_dynamics()[0] * float(np.linalg.norm(self.sim.gravity))
+        n_pull = int(round(pull_s / self.sim.time_step))
+        for d in np.asarray(directions, np.float64).reshape(-1, 3):
+            force = (pull * weight * d).tolist()
+            for _ in range(n_pull):  # an external force lasts one step in pybullet: apply it at every step
+                com = pb.getBasePositionAndOrientation(self.obj, physicsClientId=c)[0]
+                pb.applyExternalForce(self.obj, -1, force, com, pb.WORLD_FRAME, physicsClientId=c)
+                pb.stepSimulation(physicsClientId=c)
+            if not self._grasped():
+                return False
+        return True
+
+    def release(self, wait_s: float) -> bool:
+        """Open the gripper (arm frozen) and wait ``wait_s`` s; True when the object stays up (touches
+        neither table nor floor and is still lifted by the success height): a hook or support grasp;
+        False when it falls: a squeeze grasp."""
+        c = self.cid
+        self._send_arm(self._arm_now())
+        self._send_gripper(0.0)
+        for _ in range(int(round(wait_s / self.sim.time_step))):
+            pb.stepSimulation(physicsClientId=c)
+        if pb.getContactPoints(self.obj, self.table, physicsClientId=c) or pb.getContactPoints(self.obj, self.plane, physicsClientId=c):
+            return False
+        z = pb.getBasePositionAndOrientation(self.obj, physicsClientId=c)[0][2]
+        return z - self._rest_z >= self.robot_spec.success.lift_height
 
     def close(self) -> None:
         if self.cid is not None and pb.isConnected(self.cid):
