@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -125,31 +126,135 @@ def _cli(*args):
     return [sys.executable, "-m", "e2r.cli", *args]
 
 
+FIXTURES = Path(__file__).parent / "fixtures"
+SEEDED = ["--mu", "8", "--lambda", "8", "--g-r", "2"]
+"""Small E2R (mu = lambda = 8, G_R = 2, to stay within seconds of CPU) seeded with stored grasps."""
+
+
+def _seed_file(tmp_path) -> Path:
+    """Four stored kuka_claw + pb_mug successes (tests/fixtures/kuka_claw_pb_mug.npz) as a .npy."""
+    with np.load(FIXTURES / "kuka_claw_pb_mug.npz") as d:
+        seeds = d["success"][[0, 3, 5, 8]]
+    path = tmp_path / "seeds.npy"
+    np.save(path, seeds)
+    return path
+
+
+def _metrics(d: Path) -> list[dict]:
+    return [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+
+
 @pytest.mark.sim
-def test_sigkill_at_any_moment_then_resume_matches_uninterrupted(tmp_path):
-    """A real `e2r run` subprocess (real physics) is killed with SIGKILL mid-run, then resumed."""
-    common = ["run", "--budget", "42", "--seed", "5", "--mu", "12", "--lambda", "6", "--checkpoint-every", "1",
-              "--no-progress"]
-    subprocess.run(_cli(*common, "--out", str(tmp_path / "full")), check=True, capture_output=True)
-    proc = subprocess.Popen(_cli(*common, "--out", str(tmp_path / "cut")), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while not (tmp_path / "cut" / "checkpoint.npz").exists() and time.time() < deadline:
-        time.sleep(0.05)
-    time.sleep(2.3)  # mid-generation, most likely mid-rollout
+def test_seeded_e2r_regenerates_explores_refines_and_finds_new_real_grasps(tmp_path):
+    """Real physics past the first grasp: E2R seeded (``--init-genomes``) with 4 stored successes.
+    Every count is read from the run's own metrics.jsonl, checkpoint and repertoire."""
+    seeds = _seed_file(tmp_path)
+    res = subprocess.run(_cli("run", "--algo", "e2r", "--budget", "48", "--seed", "0", *SEEDED, "--no-progress",
+                              "--workers", "1", "--init-genomes", str(seeds), "--out", str(tmp_path / "r")),
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    d = tmp_path / "r"
+    conf = json.loads((d / "config.json").read_text())
+    assert conf["run"]["init_genomes"] == str(seeds)
+    assert conf["init_genomes"]["rows"] == 4 and conf["init_genomes"]["used"] == 4
+    np.testing.assert_array_equal(np.load(d / "init_genomes.npy"), np.load(seeds))  # kept with the run
+    lines = _metrics(d)
+    assert [x["generation"] for x in lines] == [0, 1, 2, 3, 4, 5]
+    assert lines[0]["batch_successes"] >= 4  # the stored grasps still succeed in generation 0
+    # regenerations at generations 2 and 4 (G_R = 2); never an impatience restart
+    assert [x["regenerations"] for x in lines] == [0, 0, 1, 1, 2, 2] and lines[-1]["restarts"] == 0
+    state, _ = load_tree(d / "checkpoint.npz")
+    assert state["e2r"]["n_regenerations"] == 2 and len(state["e2r"]["last_regeneration"]) > 0
+    ops = {k: sum(x["operators"][k] for x in lines[1:]) for k in ("gaussian", "explore", "refine")}
+    assert ops["gaussian"] == 0 and ops["explore"] > 0 and ops["refine"] > 0  # a_s non-empty from gen 1 on
+    assert ops["explore"] + ops["refine"] == 5 * 8
+    rep = load_repertoire(d)
+    summary = json.loads((d / "summary.json").read_text())
+    new = rep.generation >= 1
+    assert new.sum() >= 1, "no new success after the stored ones"
+    assert new.sum() == sum(x["batch_successes"] for x in lines[1:]) == summary["successes"] - lines[0]["batch_successes"]
+    seeds_g = np.load(seeds)
+    assert not any((np.abs(seeds_g - g).max(axis=1) == 0).any() for g in rep.genome[new])  # new genomes
+    from e2r import make_task
+
+    task = make_task("kuka_claw", "pb_mug")
+    try:  # a new success is a real grasp: re-evaluated, it succeeds with the stored first touch
+        i = int(np.flatnonzero(new)[0])
+        again = task.evaluate(rep.genome[i : i + 1])
+    finally:
+        task.close()
+    assert again.success[0] and again.t_touch[0] == rep.t_touch[i]
+
+
+@pytest.mark.sim
+def test_bad_init_genomes_file_is_one_line(tmp_path):
+    np.save(tmp_path / "wrong.npy", np.zeros((3, 5)))
+    res = subprocess.run(_cli("run", "--budget", "8", "--mu", "8", "--init-genomes", str(tmp_path / "wrong.npy"),
+                              "--out", str(tmp_path / "r")), capture_output=True, text=True)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "must have shape (k, 22)" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def _kill_when(proc, path: Path, ready, what: str) -> None:
+    deadline = time.time() + 300
+    while not ready():
+        assert proc.poll() is None, f"the run ended before {what}: nothing was interrupted"
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    res = subprocess.run(_cli("run", "--resume", str(tmp_path / "cut"), "--no-progress"), capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    assert proc.returncode == -signal.SIGKILL
+
+
+@pytest.mark.sim
+def test_sigkill_mid_run_then_resume_matches_uninterrupted(tmp_path):
+    """Real `e2r run` subprocesses (real physics) seeded with stored grasps, killed with SIGKILL
+    mid-run, once with only the generation-0 checkpoint on disk and once later, then resumed: each
+    ends in the uninterrupted run's state, metrics and (non-empty) repertoire."""
+    seeds = _seed_file(tmp_path)
+    budget = 32  # generations 0..3; regeneration at generation 2
+    common = ["run", "--algo", "e2r", "--budget", str(budget), "--seed", "5", *SEEDED, "--no-progress",
+              "--workers", "1", "--init-genomes", str(seeds)]
+    subprocess.run(_cli(*common, "--checkpoint-every", "1", "--out", str(tmp_path / "full")), check=True,
+                   capture_output=True)
+    n_lines = lambda d: len((d / "metrics.jsonl").read_text().splitlines()) if (d / "metrics.jsonl").exists() else 0  # noqa: E731
+    # (a) checkpoint only at generation 0 (period 1000), killed after generation 1 was logged
+    cut0 = tmp_path / "cut0"
+    proc = subprocess.Popen(_cli(*common, "--checkpoint-every", "1000", "--out", str(cut0)),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _kill_when(proc, cut0, lambda: n_lines(cut0) >= 2, "generation 1")
+    # (b) checkpoint every generation, killed after generation 2 was logged
+    cut2 = tmp_path / "cut2"
+    proc = subprocess.Popen(_cli(*common, "--checkpoint-every", "1", "--out", str(cut2)),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _kill_when(proc, cut2, lambda: n_lines(cut2) >= 3, "generation 2")
+    killed = {}
+    for d in (cut0, cut2):
+        state, _ = load_tree(d / "checkpoint.npz")
+        killed[d.name] = int(state["n_evaluated"])
+        assert killed[d.name] < budget and not (d / "summary.json").exists()  # really killed mid-run
+    assert killed["cut0"] == 8  # the generation-0 checkpoint
+    assert 8 < killed["cut2"] < budget
     sa, _ = load_tree(tmp_path / "full" / "checkpoint.npz")
-    sb, _ = load_tree(tmp_path / "cut" / "checkpoint.npz")
-    assert sa["n_evaluated"] == sb["n_evaluated"] == 42
-    np.testing.assert_array_equal(sa["population"]["genomes"], sb["population"]["genomes"])
-    for k, v in sa["population"]["outcomes"].items():
-        np.testing.assert_array_equal(v, sb["population"]["outcomes"][k])
-    a, b = load_repertoire(tmp_path / "full"), load_repertoire(tmp_path / "cut")
-    for k in a.arrays:
-        np.testing.assert_array_equal(a.arrays[k], b.arrays[k])
+    a = load_repertoire(tmp_path / "full")
+    assert len(a) >= 4 and sa["e2r"]["n_regenerations"] == 1
+    for d in (cut0, cut2):
+        res = subprocess.run(_cli("run", "--resume", str(d), "--no-progress", "--workers", "1"), capture_output=True,
+                             text=True)
+        assert res.returncode == 0, res.stderr
+        sb, _ = load_tree(d / "checkpoint.npz")
+        assert sa["n_evaluated"] == sb["n_evaluated"] == budget
+        np.testing.assert_array_equal(sa["population"]["genomes"], sb["population"]["genomes"])
+        for k, v in sa["population"]["outcomes"].items():
+            np.testing.assert_array_equal(v, sb["population"]["outcomes"][k])
+        assert sa["e2r"]["n_regenerations"] == sb["e2r"]["n_regenerations"]
+        np.testing.assert_array_equal(sa["e2r"]["last_regeneration"], sb["e2r"]["last_regeneration"])
+        b = load_repertoire(d)
+        assert len(b) == len(a)
+        for k in a.arrays:
+            np.testing.assert_array_equal(a.arrays[k], b.arrays[k])
+        strip = lambda lines: [{k: v for k, v in x.items() if k != "wall_s"} for x in lines]  # noqa: E731
+        assert strip(_metrics(tmp_path / "full")) == strip(_metrics(d))
 
 
 @pytest.mark.sim

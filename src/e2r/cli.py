@@ -95,7 +95,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 HYPER_FLAGS = {  # flag -> algorithm keyword
     "mu": "mu", "lambda": "lambda_", "k": "k", "n_a": "n_a", "p_e": "p_e", "g_i": "g_i", "g_r": "g_r", "sigma": "sigma",
 }
-RUN_KEYS = ("robot", "object", "algo", "budget", "seed", "checkpoint_every")
+RUN_KEYS = ("robot", "object", "algo", "budget", "seed", "checkpoint_every", "init_genomes")
 
 
 def _parse_value(text: str):
@@ -350,6 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     rn.add_argument("--force", action="store_true", help="overwrite the run already in --out")
     rn.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, help="generations between checkpoints (5)")
+    rn.add_argument("--init-genomes", dest="init_genomes", metavar="FILE.npy",
+                    help="seed generation 0 with these (k, genome_dim) genomes in [-1, 1], e.g. stored grasps: "
+                         "the first min(k, mu) initial rows, the rest uniform")
     for flag, kw in HYPER_FLAGS.items():
         rn.add_argument(f"--{flag.replace('_', '-')}", dest=flag, type=float if flag in ("p_e", "sigma") else int,
                         help=f"hyper-parameter {kw}")

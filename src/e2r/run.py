@@ -5,11 +5,13 @@ Run directory layout (``DIR``):
 * ``config.json``     the resolved run configuration (``RunConfig``) and its hash;
 * ``checkpoint.npz``  the algorithm's ``state_dict()`` after the last checkpointed generation
                       (written atomically; arrays + JSON, no pickle);
-* ``metrics.jsonl``   one JSON line per generation (rollouts, successes, eligibility counts, novelty
-                      statistics, wall time);
+* ``metrics.jsonl``   one JSON line per generation (rollouts, successes, eligibility counts, offspring
+                      per operator, E2R's cumulative regenerations and restarts, novelty statistics,
+                      wall time);
 * ``repertoire.npz`` + ``repertoire.json``  every successful rollout (see :mod:`e2r.repertoire`);
 * ``summary.json``    robot, object, algo, seed, budget, rollouts, successes, first_success_rollout,
                       wall_s and package versions;
+* ``init_genomes.npy`` a copy of the genomes that seeded generation 0 (``RunConfig.init_genomes``);
 * ``run.log``         the log.
 """
 
@@ -34,7 +36,8 @@ from e2r.storage import CorruptFileError, load_tree, save_tree, write_json
 
 log = logging.getLogger(__name__)
 
-RUN_FILES = ("config.json", "checkpoint.npz", "metrics.jsonl", "repertoire.npz", "repertoire.json", "summary.json", "run.log")
+RUN_FILES = ("config.json", "checkpoint.npz", "metrics.jsonl", "repertoire.npz", "repertoire.json", "summary.json",
+             "init_genomes.npy", "run.log")
 
 
 @dataclass
@@ -49,6 +52,10 @@ class RunConfig:
     checkpoint_every: int = 5
     """Generations between two checkpoints (a checkpoint is also written at the end and on SIGINT/SIGTERM)."""
     params: dict[str, Any] = field(default_factory=dict)
+    init_genomes: str | None = None
+    """Path of a (k, genome_dim) ``.npy`` of genomes in [-1, 1] (e.g. stored grasps) that seed
+    generation 0: they are its first ``min(k, mu)`` rows, the rest are U(-1, 1) as usual (see
+    :meth:`e2r.algorithms.base.Algorithm.set_initial_genomes`). Copied into the run directory."""
 
     def resolved(self) -> "RunConfig":
         """A copy whose ``params`` hold every hyper-parameter of the algorithm (defaults filled in)."""
@@ -78,6 +85,8 @@ class RunConfig:
         d = self.to_dict()
         d.pop("budget")
         d.pop("checkpoint_every")
+        if d["init_genomes"] is None:  # runs without seeds keep the digest they had before the field existed
+            d.pop("init_genomes")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -89,6 +98,28 @@ def make_algorithm(cfg: RunConfig, genome_dim: int):
         return cls(genome_dim, seed=cfg.seed, **cfg.params)
     except (TypeError, ValueError) as exc:
         raise E2RError(f"bad hyper-parameters for {cfg.algo}: {exc}") from None
+
+
+INIT_GENOMES_FILE = "init_genomes.npy"
+
+
+def load_init_genomes(path: str | os.PathLike, genome_dim: int) -> np.ndarray:
+    """The (k, genome_dim) float64 genomes of a ``.npy`` file; :class:`E2RError` naming the problem otherwise."""
+    p = Path(path)
+    try:
+        g = np.load(p, allow_pickle=False)
+    except FileNotFoundError:
+        raise E2RError(f"initial genomes file not found: {p}") from None
+    except (ValueError, OSError) as exc:
+        raise E2RError(f"initial genomes {p} is not a .npy array ({exc}); save them with numpy.save") from None
+    if g.ndim == 1 and g.shape[0] == genome_dim:
+        g = g[None]
+    if g.ndim != 2 or g.shape[1] != genome_dim or len(g) == 0:
+        raise E2RError(f"initial genomes {p} must have shape (k, {genome_dim}) for this robot, got {g.shape}")
+    g = np.asarray(g, np.float64)
+    if not np.isfinite(g).all() or np.abs(g).max() > 1.0 + 1e-9:
+        raise E2RError(f"initial genomes {p} must be finite and within [-1, 1] (genes are normalised)")
+    return g
 
 
 def _versions() -> dict[str, str]:
@@ -130,6 +161,8 @@ class _Signals:
 
 
 def _generation_metrics(algo, outcomes, info: dict, first_success: int | None, wall: float) -> dict:
+    from e2r.algorithms.base import OPERATORS
+
     elig = outcomes.eligible_under(getattr(algo, "eligibility", "qd_grasp"))  # Random has no convention
     nov_stats = {}
     for name, v in (info.get("novelty") or {}).items():
@@ -145,6 +178,10 @@ def _generation_metrics(algo, outcomes, info: dict, first_success: int | None, w
         "batch_successes": int(np.sum(outcomes.success)),
         "first_success_rollout": first_success,
         "eligible": {name: int(m.sum()) for name, m in elig.items()},
+        "operators": {name: int(c) for name, c in zip(OPERATORS, np.bincount(np.asarray(info["operator"], np.int64),
+                                                                             minlength=len(OPERATORS)))},
+        "regenerations": int(getattr(algo, "n_regenerations", 0)),  # E2R's cumulative counters
+        "restarts": int(getattr(algo, "n_restarts", 0)),
         "valid": int(np.sum(outcomes.valid)),
         "touched": int(np.sum(outcomes.touched)),
         "novelty": nov_stats,
@@ -238,7 +275,17 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
         log.info("resumed %s at generation %d (%d rollouts)", out, algo.generation, algo.n_evaluated)
     elif resume:
         _truncate_metrics(out / "metrics.jsonl", -1)
-    write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe()})
+    init_doc = {}
+    if cfg.init_genomes is not None:
+        copy = out / INIT_GENOMES_FILE
+        seeds = load_init_genomes(copy if resume and copy.exists() else cfg.init_genomes, task.genome_dim)
+        if not copy.exists():
+            np.save(copy, seeds)
+        if algo.n_evaluated == 0 and algo.pending_genomes is None:  # generation 0 not asked yet
+            algo.set_initial_genomes(seeds)
+        init_doc = {"init_genomes": {"file": INIT_GENOMES_FILE, "rows": len(seeds), "used": min(len(seeds), algo.mu),
+                                     "sha256": hashlib.sha256(seeds.tobytes()).hexdigest()}}
+    write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe(), **init_doc})
     pool = None
     if evaluate is None:
         from e2r.executors import make_executor

@@ -419,3 +419,24 @@ def test_e2r_genome_layout_and_custom_n_arm():
 def test_no_pybullet_import():
     code = "import e2r.algorithms, e2r.core, sys; assert 'pybullet' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_paper_defaults_are_pinned():
+    """Huber et al., Sec. IV / Algorithm 1: mu = 100, lambda = 50, p_e = p_r = 0.5, G_I = 500,
+    G_R = 10, n_a = 10, k = 15; the baselines share mu, lambda, k and n_a. Also what a run resolves."""
+    from e2r.run import RunConfig
+
+    paper = {"mu": 100, "lambda_": 50, "p_e": 0.5, "p_r": 0.5, "g_i": 500, "g_r": 10, "n_a": 10, "k": 15}
+    cfg = E2R(22, seed=0).config
+    assert {k: cfg[k] for k in paper} == paper
+    for cls in (NS, NSMBS):
+        c = cls(22, seed=0).config
+        assert (c["mu"], c["lambda_"], c["k"], c["n_a"]) == (100, 50, 15, 10)
+    c = RandomSearch(22, seed=0).config
+    assert (c["mu"], c["lambda_"]) == (100, 50)
+    params = RunConfig(algo="e2r").resolved().params
+    assert {k: params[k] for k in paper} == paper and params["eligibility"] == "qd_grasp"
+    algo = E2R(22, seed=0)
+    assert algo.next_batch_size == 100  # generation 0 is mu rollouts, then lambda per generation
+    algo.tell(algo.ask(), toy_outcomes(np.zeros((100, 22)) + 0.95))  # all invalid
+    assert algo.next_batch_size == 50

@@ -130,3 +130,35 @@ def test_gui_without_display_is_refused(run_dir, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(E2RError, match="no display for --gui; use --gif FILE"):
         replay(run_dir, 0, gui=True)
+
+
+def test_a_grasp_that_no_longer_reproduces_is_reported_with_exit_status_1(claw_task, claw_genomes, tmp_path):
+    """The robot pack of a run is edited after the run (the mug moved 20 cm): `e2r replay` reports
+    the stored grasp as not reproduced and exits with 1. Unedited, the same pack reproduces it (0)."""
+    import subprocess
+    import sys
+
+    pack = tmp_path / "assets" / "robots" / "kuka_claw_edit"
+    pack.mkdir(parents=True)
+    g = claw_genomes["success"][PICK[:1]]
+    out = claw_task.evaluate(g)
+    d = tmp_path / "run"
+    _write_run(d, claw_task, g, out)
+    doc = json.loads((d / "config.json").read_text())
+    doc["run"]["robot"] = "kuka_claw_edit"
+    (d / "config.json").write_text(json.dumps(doc))
+
+    def replay_cli():
+        res = subprocess.run([sys.executable, "-m", "e2r.cli", "replay", str(d), "--assets", str(tmp_path / "assets")],
+                             capture_output=True, text=True)
+        assert "Traceback" not in res.stderr, res.stderr
+        return res.returncode, json.loads(res.stdout.strip().splitlines()[-1])
+
+    pack.joinpath("robot.toml").write_text('extends = "kuka_claw"\n')  # the run's scene
+    code, res = replay_cli()
+    assert code == 0 and res["reproduced"] and res["t_touch"] == res["stored_t_touch"] == int(out.t_touch[0])
+    x, y = claw_task.robot.scene.object_xy
+    pack.joinpath("robot.toml").write_text(f'extends = "kuka_claw"\n[scene]\nobject_xy = [{x + 0.2}, {y}]\n')
+    code, res = replay_cli()
+    assert code == 1 and res["reproduced"] is False and res["success"] is False
+    assert res["stored_t_touch"] == int(out.t_touch[0]) and res["t_touch"] != res["stored_t_touch"]

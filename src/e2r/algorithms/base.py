@@ -90,6 +90,7 @@ class Algorithm:
         self._generation = 0
         self._n_evaluated = 0
         self._pending: dict[str, Any] | None = None
+        self._initial_genomes = np.zeros((0, self.genome_dim))
 
     # ------------------------------------------------------------------ public read-only state
     @property
@@ -142,6 +143,21 @@ class Algorithm:
             return self.mu
         return self.lambda_
 
+    def set_initial_genomes(self, genomes: np.ndarray) -> None:
+        """Seed generation 0 with given genomes (k, genome_dim) in [-1, 1] (e.g. stored grasps):
+        the first ``min(k, mu)`` rows of the initial population are these, the others U(-1, 1) as
+        usual (the init stream draws all ``mu`` either way). Impatience restarts stay uniform.
+        Call before the first :meth:`ask`; it is not part of :meth:`state_dict` (a resumed run that
+        has told generation 0 no longer needs it)."""
+        g = np.array(genomes, dtype=np.float64)
+        if g.ndim != 2 or g.shape[1] != self.genome_dim:
+            raise ValueError(f"initial genomes must have shape (k, {self.genome_dim}), got {g.shape}")
+        if not np.isfinite(g).all() or np.abs(g).max(initial=0.0) > 1.0 + 1e-9:
+            raise ValueError("initial genomes must be finite and within [-1, 1]")
+        if self._n_evaluated or self._pending is not None:
+            raise RuntimeError("set_initial_genomes() must be called before the first ask()")
+        self._initial_genomes = np.clip(g, -1.0, 1.0)
+
     # ------------------------------------------------------------------ ask / tell
     def ask(self) -> np.ndarray:
         """Genomes to evaluate next: the (mu, genome_dim) initial/restart population, else (lambda_, genome_dim)
@@ -161,6 +177,9 @@ class Algorithm:
             kind, gen = "offspring", g
         if kind == "init":
             genomes = uniform_genomes(self.mu, self.genome_dim, self._rng["init"])
+            if gen == 0 and len(self._initial_genomes):
+                k = min(len(self._initial_genomes), self.mu)
+                genomes[:k] = self._initial_genomes[:k]
             ops = np.full(self.mu, OP_INIT, np.int8)
         else:
             self._before_offspring(g)
