@@ -1,4 +1,4 @@
-"""A grasping task: a robot, an object and physics settings; evaluates genomes in PyBullet."""
+"""A grasping task: a robot, an object, physics settings and a backend (PyBullet or MuJoCo)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from e2r.controller import controller_for
+from e2r.errors import E2RError
 from e2r.outcome import Outcomes
+from e2r.physics import DEFAULT_BACKEND, check_backend, make_world
 from e2r.registry import bind_assets, get_object, get_robot
 from e2r.specs import ObjectSpec, RobotSpec, SimConfig, asset_folders, resolve_model
 
 
 @dataclass
 class GraspTask:
-    """Pure data (picklable) plus a lazily built :class:`e2r.sim.World` for this process.
+    """Pure data (picklable) plus a lazily built world of ``backend`` for this process
+    (:class:`e2r.physics.pybullet.PyBulletWorld` or :class:`e2r.physics.mujoco.MuJoCoWorld`).
 
     >>> task = make_task("kuka_claw", "pb_mug")
     >>> out = task.evaluate(np.zeros((2, task.genome_dim)))
@@ -24,8 +27,11 @@ class GraspTask:
     robot: RobotSpec
     object: ObjectSpec
     sim: SimConfig = field(default_factory=SimConfig)
+    backend: str = DEFAULT_BACKEND
+    """Physics backend: ``"pybullet"`` (default) or ``"mujoco"``."""
 
     def __post_init__(self) -> None:
+        check_backend(self.backend)
         self.controller = controller_for(self.robot, self.sim)
         self._world = None
         self._pid = None
@@ -40,11 +46,9 @@ class GraspTask:
 
     @property
     def world(self):
-        """The process's World, built (and settled) on first use; rebuilt after a fork."""
+        """The process's world, built (and settled) on first use; rebuilt after a fork."""
         if self._world is None or self._pid != os.getpid():
-            from e2r.sim import World
-
-            self._world = World(self.robot, self.object, self.sim)
+            self._world = make_world(self.robot, self.object, self.sim, backend=self.backend)
             self._pid = os.getpid()
         return self._world
 
@@ -54,10 +58,12 @@ class GraspTask:
         return self.world.evaluate(g)
 
     def describe(self) -> dict:
-        """JSON-ready description: specs, physics settings, timing and library versions."""
+        """JSON-ready description: specs, physics settings, backend, timing and library versions."""
         from e2r._pybullet import pb
 
         return {
+            "backend": self.backend,
+            "backend_version": backend_version(self.backend),
             "robot": self.robot.to_dict(),
             "object": self.object.to_dict(),
             "sim": self.sim.to_dict(),
@@ -74,10 +80,11 @@ class GraspTask:
             self._world = None
 
     def __getstate__(self) -> dict:  # never pickle a physics client
-        return {"robot": self.robot, "object": self.object, "sim": self.sim}
+        return {"robot": self.robot, "object": self.object, "sim": self.sim, "backend": self.backend}
 
     def __setstate__(self, state: dict) -> None:
         self.robot, self.object, self.sim = state["robot"], state["object"], state["sim"]
+        self.backend = state.get("backend", DEFAULT_BACKEND)
         self.__post_init__()
 
 
@@ -85,7 +92,8 @@ def make_task(
     robot: str | RobotSpec = "kuka_claw",
     object: str | ObjectSpec = "pb_mug",
     assets: str | os.PathLike | list | None = None,
-    sim: SimConfig | None = None,
+    sim: SimConfig | str | None = None,
+    backend: str | None = None,
 ) -> GraspTask:
     """The task for ``robot`` grasping ``object`` (names from ``e2r robots`` / ``e2r objects``, or specs).
 
@@ -95,8 +103,15 @@ def make_task(
     the YCB objects) and any user packs (``DIR/robots/<name>/robot.toml``,
     ``DIR/objects/<name>/object.toml``), found by name. The robot is set up for the object (its
     ``per_object`` entry, e.g. Baxter's finger slot) and every model path is checked here, so a
-    missing file is reported before any simulation. Raises UnknownNameError or AssetError.
+    missing file is reported before any simulation. ``sim``: physics settings (a SimConfig), or
+    a backend name (``"pybullet"``, the default, or ``"mujoco"``); ``backend`` names the backend
+    when ``sim`` is a SimConfig. Raises UnknownNameError, AssetError or E2RError.
     """
+    if isinstance(sim, str):
+        if backend is not None and backend != sim:
+            raise E2RError(f"make_task: sim={sim!r} and backend={backend!r} disagree; give one of them")
+        backend, sim = sim, None
+    backend = check_backend(backend or DEFAULT_BACKEND)
     folders = asset_folders(assets)
     r = robot if isinstance(robot, RobotSpec) else get_robot(robot, folders)
     o = object if isinstance(object, ObjectSpec) else get_object(object, folders)
@@ -104,4 +119,14 @@ def make_task(
     o = bind_assets(o, folders)
     for spec in (r, o):
         resolve_model(spec.root, spec.model)  # AssetError naming the missing file
-    return GraspTask(r, o, sim or SimConfig())
+    return GraspTask(r, o, sim or SimConfig(), backend)
+
+
+def backend_version(backend: str) -> str:
+    """``"<backend> <version>"`` of the installed simulator, without building a world."""
+    from importlib import metadata
+
+    try:
+        return f"{backend} {metadata.version(backend)}"
+    except metadata.PackageNotFoundError:
+        return f"{backend} (not installed)"

@@ -1,0 +1,36 @@
+"""Physics backends: one rollout definition (:mod:`e2r.physics.base`) over PyBullet or MuJoCo.
+
+:func:`make_world` builds the world of a backend by name. Simulators are imported only when their
+backend is built.
+"""
+
+from __future__ import annotations
+
+from e2r.errors import E2RError
+from e2r.physics.base import PhysicsWorld, SceneInfo
+
+BACKENDS = ("pybullet", "mujoco")
+"""Backend names, as for ``--sim`` and ``sim = ...`` in a run's TOML; the first is the default."""
+DEFAULT_BACKEND = BACKENDS[0]
+
+
+def check_backend(name: str) -> str:
+    """``name`` if it is a backend, else one E2RError naming the choices."""
+    if name not in BACKENDS:
+        raise E2RError(f"unknown physics backend {name!r}; choose one of {', '.join(BACKENDS)} (--sim NAME)")
+    return name
+
+
+def make_world(robot, obj, sim=None, backend: str = DEFAULT_BACKEND, **kw) -> PhysicsWorld:
+    """The built, settled world of ``backend`` for ``robot`` (a RobotSpec) and ``obj`` (an ObjectSpec)."""
+    check_backend(backend)
+    if backend == "pybullet":
+        from e2r.physics.pybullet import PyBulletWorld
+
+        return PyBulletWorld(robot, obj, sim, **kw)
+    from e2r.physics.mujoco import MuJoCoWorld
+
+    return MuJoCoWorld(robot, obj, sim, **kw)
+
+
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "PhysicsWorld", "SceneInfo", "check_backend", "make_world"]
