@@ -284,3 +284,40 @@ def test_plot_bad_dir(tmp_path):
         report.plot(tmp_path)
     with pytest.raises(E2RError, match="does not exist"):
         report.plot(tmp_path / "nope")
+
+
+def _write_scores(d, scores, criterion="mdr", trials=10):
+    """A robustness file for the run in ``d``: success ``i`` passes ``scores[i] * trials`` of its trials."""
+    from e2r.robustness import _save
+
+    k = np.round(np.asarray(scores, float) * trials).astype(int)
+    m = np.array([[1] * ki + [0] * (trials - ki) for ki in k], np.int8).reshape(len(k), trials)
+    _save(d, np.arange(len(k)), {criterion: m}, {"format": "e2r.robustness/1", "trials": {criterion: trials}}, {})
+
+
+def test_robustness_in_report(tmp_path):
+    c = Campaign(robots=[ROBOT], objects=[OBJ], algos=["e2r", "random"], seeds=[0, 1], budget=BUDGET)
+    (tmp_path / "campaign.json").write_text(json.dumps(c.to_dict()))
+    scores = {("e2r", 0): [1.0, 0.9, 0.8, 0.1], ("e2r", 1): [0.5, 0.8, 0.8, 0.9, 1.0, 0.0], ("random", 1): [0.3]}
+    for algo, succ in (("e2r", e2r_successes), ("random", random_successes)):
+        for s in c.seeds:
+            d = run_dir(tmp_path, ROBOT, OBJ, algo, s)
+            write_run(d, algo, s, succ(s))
+            if (algo, s) in scores:
+                _write_scores(d, scores[(algo, s)])
+    files = report.write_report(tmp_path, geometry=GEOM)
+    assert f"fig5_robustness_{ROBOT}.png" in {p.name for p in files}
+    doc = json.loads((tmp_path / "report.json").read_text())
+    r0, r1 = runs_of(doc, "e2r")
+    assert (r0["robust_criterion"], r0["robust_scored"], r0["robust_count"]) == ("mdr", 4, 3)
+    assert r0["robust_share"] == 0.75 and r0["robust_mean"] == pytest.approx(0.7)
+    assert r0["robust_diverse"] == 3  # e2r success i first touches voxel (i, 0, 0): 3 robust ones, 3 voxels
+    assert r1["robust_share"] == pytest.approx(4 / 6)
+    rb = cell(doc, "e2r")["robustness"]
+    assert rb["n_runs"] == 2 and rb["grasps"] == 10 and rb["share"]["mean"] == pytest.approx((0.75 + 4 / 6) / 2)
+    assert cell(doc, "random")["robustness"]["share"]["mean"] == 0.0  # its seed 0 has no success, no scores
+    md = (tmp_path / "report.md").read_text()
+    assert "### Robustness (e2r robustness)" in md and f"](fig5_robustness_{ROBOT}.png)" in md
+    assert "| pb_mug | E2R | mdr | 2 | 10 |" in md
+    rows = list(csv.DictReader(open(tmp_path / "runs.csv")))
+    assert {r["robust_count"] for r in rows if r["algo"] == "e2r"} == {"3", "4"}

@@ -531,7 +531,8 @@ def _fig5(scores: dict[str, dict[str, list[np.ndarray]]], robot: str, criterion:
     scores = {o: t for o, t in scores.items() if t}
     if not scores:
         return None
-    fig = Figure(figsize=(1.0 + 1.6 * max(len(t) for t in scores.values()) * len(scores), 4.2), layout="constrained")
+    width = max(6.0, 1.0 + 1.6 * max(len(t) for t in scores.values()) * len(scores))
+    fig = Figure(figsize=(width, 4.4), layout="constrained")
     axes = fig.subplots(1, len(scores), squeeze=False)[0]
     rng = np.random.default_rng(0)
     for ax, (obj, table) in zip(axes, scores.items()):
@@ -540,15 +541,15 @@ def _fig5(scores: dict[str, dict[str, list[np.ndarray]]], robot: str, criterion:
         data = [np.concatenate(table[a]) for a in algos]
         ax.boxplot(data, positions=range(len(algos)), widths=0.5, showfliers=False, medianprops={"color": "k"})
         for i, (a, v) in enumerate(zip(algos, data)):
-            ax.scatter(i + rng.uniform(-0.18, 0.18, len(v)), v, s=9, alpha=0.5, color=colors[a], linewidths=0)
-            ax.text(i, 1.04, f"{100 * np.mean(v >= ROBUST):.0f} % ≥ {ROBUST}\n({len(v)} grasps)", ha="center",
+            ax.scatter(i + rng.uniform(-0.18, 0.18, len(v)), v, s=14, alpha=0.7, color=colors[a], linewidths=0)
+            ax.text(i, 1.04, f"{100 * np.mean(v >= ROBUST):.0f} % ≥ {ROBUST}\n({len(v)} grasp{'s' if len(v) != 1 else ''})", ha="center",
                     va="bottom", fontsize=8)
         ax.axhline(ROBUST, color="0.5", lw=0.8, ls="--")
         ax.set_xticks(range(len(algos)), [_label(a) for a in algos])
         ax.set_ylim(-0.05, 1.22)
         ax.set_ylabel(f"{criterion} score (success fraction per grasp)")
         ax.set_title(obj)
-    fig.suptitle(f"{robot}: per-grasp robustness, pooled over seeds")
+    fig.suptitle(f"{robot}: per-grasp robustness (pooled over seeds)")
     return fig
 
 
