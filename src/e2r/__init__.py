@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from e2r.errors import E2RError
 from e2r.outcome import DESCRIPTORS, ELIGIBILITY, Outcomes
+from e2r.perturb import Perturbation, PerturbedOutcomes
 from e2r.registry import OBJECTS, ROBOTS, get_object, get_robot
 from e2r.repertoire import Repertoire, load_repertoire
 from e2r.specs import ObjectSpec, RobotSpec, SceneSpec, SimConfig, SuccessCriteria
@@ -22,6 +23,8 @@ __all__ = [
     "OBJECTS",
     "ObjectSpec",
     "Outcomes",
+    "Perturbation",
+    "PerturbedOutcomes",
     "ROBOTS",
     "Repertoire",
     "RobotSpec",

@@ -52,10 +52,16 @@ class GraspTask:
             self._pid = os.getpid()
         return self._world
 
-    def evaluate(self, genomes: np.ndarray) -> Outcomes:
-        """Roll out a (n, genome_dim) batch in [-1, 1] (clipped); returns the outcome batch."""
+    def evaluate(self, genomes: np.ndarray, perturbations: list | None = None) -> Outcomes:
+        """Roll out a (n, genome_dim) batch in [-1, 1] (clipped); returns the outcome batch.
+
+        ``perturbations``: one :class:`e2r.perturb.Perturbation` (or None) per genome, applied after
+        the restore; the result is then an :class:`e2r.perturb.PerturbedOutcomes` recording them.
+        """
         g = self.controller.check(genomes)
-        return self.world.evaluate(g)
+        if perturbations is None:
+            return self.world.evaluate(g)
+        return self.world.evaluate(g, perturbations)
 
     def describe(self) -> dict:
         """JSON-ready description: specs, physics settings, backend, timing and library versions."""

@@ -25,7 +25,7 @@ def test_perturbation_is_applied_recorded_and_undone(claw_task, claw_genomes):
     p = Perturbation(object_offset=(0.03, 0.0, 0.0), object_rotation=(0.0, 0.0, 0.3), rolling_friction=0.02,
                      spinning_friction=0.2, mass_scale=2.0, joint_offset=(0.01,) * 7, arm_noise=(0.004,) * 7,
                      noise_seed=3)
-    out = w.evaluate(g, [p])
+    out = claw_task.evaluate(g, [p])  # the public API: GraspTask.evaluate(genomes, perturbations)
     assert isinstance(out, PerturbedOutcomes)
     rec = dict(zip(RECORD_FIELDS, out.perturbation[0]))
     assert rec["dx"] == 0.03 and rec["dyaw"] == 0.3 and rec["noise_seed"] == 3
