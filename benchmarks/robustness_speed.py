@@ -1,7 +1,7 @@
 """Robustness trials per CPU second, per robot + object pair, and the 1,000 grasps x 50 trials goal.
 
     python benchmarks/robustness_speed.py [--pairs kuka_claw:pb_mug,baxter_2f:gelatin_box] [--grasps 3]
-                                          [--trials 4] [--criteria mdr,osdr,shake] [--seed 0]
+                                          [--trials 4] [--criteria mdr,osdr,shake] [--seed 0] [--sim pybullet]
 
 For every pair it takes up to ``--grasps`` stored successes of ``tests/fixtures/<robot>_grasps.npz``
 (scripted grasps, re-checked here), and times in this process, on CPU time (``time.process_time``,
@@ -28,8 +28,9 @@ FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "fixtures"
 DEFAULT_PAIRS = "kuka_claw:pb_mug,kuka_claw:apple,baxter_2f:gelatin_box,kuka_allegro:mug"
 
 
-def measure(robot: str, obj: str, grasps: int, trials: int, criteria: list[str], seed: int) -> dict:
-    task = make_task(robot, obj)
+def measure(robot: str, obj: str, grasps: int, trials: int, criteria: list[str], seed: int,
+            backend: str = "pybullet") -> dict:
+    task = make_task(robot, obj, backend=backend)
     with np.load(FIXTURES / f"{robot}_grasps.npz") as z:
         g = z[f"{obj}_success"][:grasps]
     t0 = time.process_time()
@@ -41,7 +42,7 @@ def measure(robot: str, obj: str, grasps: int, trials: int, criteria: list[str],
     g = g[nominal.success]
     rt = RobustnessTask(task, seed=seed)
     d = task.genome_dim
-    out: dict = {"robot": robot, "object": obj, "grasps": len(g), "build_cpu_s": build, "nominal_cpu_s": t_nominal,
+    out: dict = {"backend": backend, "robot": robot, "object": obj, "grasps": len(g), "build_cpu_s": build, "nominal_cpu_s": t_nominal,
                  "criteria": {}}
     for c in criteria:
         rows = np.zeros((len(g) * trials, d + 3))
@@ -67,13 +68,14 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=4, help="trials per grasp and criterion")
     ap.add_argument("--criteria", default="mdr,osdr,jsdr,fdr,shake,open")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sim", default="pybullet", help="physics backend (default pybullet)")
     ap.add_argument("--efficiency", type=float, default=0.8, help="2-worker parallel efficiency for the projection")
     args = ap.parse_args()
     crits = [c for c in args.criteria.split(",") if c]
     unknown = set(crits) - set(CRITERIA)
     if unknown:
         raise SystemExit(f"unknown criteria {sorted(unknown)}")
-    print(f"# robustness_speed: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
+    print(f"# robustness_speed ({args.sim}): {platform.processor() or platform.machine()}, python {platform.python_version()}, "
           f"{args.grasps} grasps x {args.trials} trials per criterion, CPU time")
     print("| robot | object | grasps | nominal rollout (CPU s) | " + " | ".join(f"{c} trials/CPU s (passed)" for c in crits)
           + " |")
@@ -82,7 +84,7 @@ def main() -> None:
     mdr_per_trial = []
     for pair in args.pairs.split(","):
         robot, obj = pair.split(":")
-        m = measure(robot, obj, args.grasps, args.trials, crits, args.seed)
+        m = measure(robot, obj, args.grasps, args.trials, crits, args.seed, args.sim)
         cells = []
         for c in crits:
             r = m["criteria"][c]

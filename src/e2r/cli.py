@@ -248,7 +248,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     try:
         res = robustness(args.dir, crits, trials, seed=args.seed, sample=args.sample, executor=args.executor,
                          workers=_workers(args), scheduler=args.scheduler, chunk_size=args.chunk_size,
-                         force=args.force, progress=not args.no_progress)
+                         force=args.force, progress=not args.no_progress, backend=args.sim)
     except KeyboardInterrupt:
         print(f"e2r: interrupted; finished trials are saved in {args.dir}/robustness.npz: run the same command "
               "again to resume", file=sys.stderr)
@@ -394,6 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--seed", type=int, default=0, help="seed of the perturbations (default 0)")
     rb.add_argument("--sample", type=int, default=None, metavar="K", help="score K successes drawn at random (seeded)")
     rb.add_argument("--force", action="store_true", help="discard the scores already in DIR and start again")
+    rb.add_argument("--sim", default=None, metavar="BACKEND",
+                    help="physics backend of the trials (default: the run's, else pybullet)")
     rb.add_argument("--assets", default=None, help=assets_help)
     rb.add_argument("--no-progress", action="store_true", help="no progress line")
     _executor_args(rb)

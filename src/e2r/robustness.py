@@ -357,26 +357,38 @@ def parse_criteria(text: str | list[str] | None) -> list[str]:
 
 
 def _physics_version(task) -> dict:
-    from importlib.metadata import PackageNotFoundError, version
+    from e2r.task import backend_version
 
+    return {"backend": task.backend, "version": backend_version(task.backend), "sim": task.sim.to_dict()}
+
+
+def run_backend(run_dir: Path) -> str | None:
+    """The physics backend a run used (its config.json's task description), None when not recorded."""
     try:
-        pyb = version("pybullet")
-    except PackageNotFoundError:  # pragma: no cover
-        pyb = "unknown"
-    return {"backend": getattr(task, "backend", "pybullet"), "pybullet": pyb, "sim": task.sim.to_dict()}
+        doc = json.loads((Path(run_dir) / "config.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    task = doc.get("task") if isinstance(doc, dict) else None
+    run = doc.get("run") if isinstance(doc, dict) else None
+    for src in (task, run):
+        if isinstance(src, dict) and isinstance(src.get("backend"), str):
+            return src["backend"]
+    return None
 
 
 def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, trials: dict[str, int] | str | int | None = None,
                seed: int = 0, sample: int | None = None, executor: str | None = None, workers: int = 1,
                scheduler: str | None = None, chunk_size: int | None = None, force: bool = False,
                batch: int | None = None, settings: Settings | None = None, progress: bool = False,
-               max_batches: int | None = None) -> dict:
+               max_batches: int | None = None, backend: str | None = None) -> dict:
     """Score the successes of the run in ``run_dir``; writes ``robustness.npz`` / ``.json`` there.
 
     Resumes what an earlier call with the same seed, sample and settings left (trials can be
     added: a larger ``trials``, or new criteria); ``force`` starts again. Results are saved after
     every ``batch`` trials (default 32 per worker). ``max_batches`` stops after that many batches
-    (for tests of the resume). Returns the JSON summary.
+    (for tests of the resume). ``backend``: the physics backend (default: the run's, else PyBullet);
+    scores of different backends or physics versions are never mixed in one file. Returns the JSON
+    summary.
     """
     from e2r.executors import make_executor
     from e2r.repertoire import load_repertoire
@@ -405,7 +417,7 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     else:
         grasps = np.arange(n_rep)
     s = settings or Settings()
-    task = make_task(robot, obj)
+    task = make_task(robot, obj, backend=backend or run_backend(run_dir))
     meta = {"format": FORMAT, "robot": robot, "object": obj, "seed": int(seed), "sample": sample,
             "repertoire_n": n_rep, "settings": s.to_dict(), "physics": _physics_version(task),
             "confidence": CONFIDENCE, "robust_threshold": ROBUST,
