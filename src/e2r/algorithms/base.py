@@ -346,6 +346,10 @@ class NoveltyAlgorithm(Algorithm):
     Invalid rollouts have no eligible descriptor: they are neither scored, archived, nor selected
     (except by the refill fallback of :func:`e2r.core.selection.refill`).
     An individual with no other eligible point on a descriptor has novelty ``inf`` there.
+    With the k-d tree backend the archive's trees are kept between generations
+    (:class:`e2r.core.novelty.GrowingKnn`: new rows go to a small tree, the big one is rebuilt
+    every few thousand rows), with the same bits as a tree rebuilt over population + archive at
+    every generation; they are a cache, rebuilt from the archive after :meth:`load_state_dict`.
     """
 
     descriptor_names: ClassVar[tuple[str, ...]] = ()

@@ -81,6 +81,9 @@ class E2R(NoveltyAlgorithm):
        (novelty(b4) + novelty(b5), each computed within ``a_s`` with k neighbours) plus the
        ``n_R`` most novel on prehension (novelty(b2) + novelty(b3)) among the remaining ones, so at
        most ``2 n_R`` distinct individuals; they keep their stored outcomes (no re-evaluation).
+       The novelty within ``a_s`` is kept between regenerations (see :meth:`regeneration_indices`):
+       a regeneration costs the new successes plus the few top-ranked ones it re-checks, not an
+       all-against-all search; the picks are those of the all-against-all one, bit for bit.
     3. Parents: uniform sample of ``lambda_`` from the population (with replacement only if the
        population is smaller than ``lambda_``). ``mutateER``: before the first success, Gaussian
        mutation of every gene (``sigma``); afterwards each offspring gets, with probability
