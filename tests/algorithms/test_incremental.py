@@ -158,10 +158,12 @@ def test_regeneration_with_ineligible_successes():
 
 @pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
 @pytest.mark.parametrize("stop", [1, 2, 23, 40])
-def test_resume_with_kept_trees_is_bit_identical(cls, stop):
-    """Checkpoint at step ``stop`` (1: generation 0 just told), load into a fresh object (its
-    kept trees and success novelty rebuilt from the archives) and go on: the same state as the
-    run that never stopped, on the incremental path."""
+@pytest.mark.parametrize("pending", [False, True])
+def test_resume_with_kept_trees_is_bit_identical(cls, stop, pending):
+    """Checkpoint after ``stop`` ask/tell rounds (1: generation 0 just told), or between the next
+    ask and its tell, load into a fresh object (its kept trees and success novelty rebuilt from
+    the archives) and go on: the same state as the run that never stopped, on the incremental
+    path."""
     kw = {"seed": 9, "mu": 12, "lambda_": 8, **({"g_r": 3} if cls is E2R else {})}
     whole = cls(DIM, **kw)
     part = cls(DIM, **kw)
@@ -169,9 +171,14 @@ def test_resume_with_kept_trees_is_bit_identical(cls, stop):
         for algo in (whole, part) if step < stop else (whole,):
             x = algo.ask()
             algo.tell(x, grid_outcomes(x))
+    if pending:
+        part.ask()
     resumed = cls(DIM, **kw)
     resumed.load_state_dict(json_npz_roundtrip(part.state_dict()))
-    for _ in range(60 - stop):
+    if pending:
+        x = resumed.pending_genomes
+        resumed.tell(x, grid_outcomes(x))
+    for _ in range(60 - stop - pending):
         x = resumed.ask()
         resumed.tell(x, grid_outcomes(x))
     assert_same_state(resumed.state_dict(), whole.state_dict())
@@ -216,10 +223,8 @@ def test_real_physics_e2r_run_identical_to_reference_path(claw_task, claw_genome
     for reference in (False, True):
         algo = E2R(claw_task.genome_dim, seed=1, mu=8, lambda_=4, g_r=2)
         algo.reference_knn = reference
-        x = algo.ask()
-        x[:4] = claw_genomes["success"][:4]  # seed the initial population with known grasps
-        algo.tell(x, evaluate(x))
-        for _ in range(5):
+        algo.set_initial_genomes(claw_genomes["success"][:4])  # known grasps in generation 0
+        for _ in range(6):
             x = algo.ask()
             algo.tell(x, evaluate(x))
         states.append(algo.state_dict())
