@@ -1,5 +1,6 @@
 """Executors on real PyBullet: serial, 2 processes and a Dask local cluster give bit-identical
-outcomes; a worker killed mid-chunk (os._exit / SIGKILL) is replaced and its genomes re-run."""
+outcomes; a worker killed mid-chunk (os._exit / SIGKILL) is replaced and its genomes re-run; a
+Python exception in a rollout is raised in the caller (genome index in the message), not a crash."""
 
 from __future__ import annotations
 
@@ -19,6 +20,14 @@ pytestmark = pytest.mark.sim
 POISON = 0.987654  # genome[0] value that makes CrashingTask kill its worker
 
 
+class TwoArgError(Exception):
+    """An exception that cannot be rebuilt from one message (nor unpickled)."""
+
+    def __init__(self, what: str, code: int) -> None:
+        super().__init__(f"{what} (code {code})")
+        self.code = code
+
+
 class CrashingTask:
     """A real task whose worker dies on genomes starting with POISON: always (``marker`` None), or
     only the first time (``marker``: a file created at the first crash)."""
@@ -36,6 +45,10 @@ class CrashingTask:
 
     def evaluate(self, genomes: np.ndarray) -> Outcomes:
         if np.any(np.isclose(genomes[:, 0], POISON)):
+            if self.how == "raise":  # a Python exception in the rollout: the process lives on
+                raise ValueError(f"poisoned genome (gene 0 = {POISON})")
+            if self.how == "raise_custom":
+                raise TwoArgError("poisoned", 2)
             if self.marker is None or not os.path.exists(self.marker):
                 if self.marker is not None:
                     Path(self.marker).touch()
@@ -168,3 +181,36 @@ def test_worker_that_died_idle_is_replaced_without_blame(claw_task, genomes, ser
         out = ex.evaluate(genomes)
         assert ex.stats["invalid_after_crash"] == 0 and ex.stats["replaced_workers"] >= 1
     assert_same(serial, out)
+
+
+def test_rollout_exception_is_raised_by_every_executor_with_the_genome_index(claw_task, genomes, serial):
+    g = genomes[:6].copy()
+    g[4, 0] = POISON
+    task = CrashingTask(claw_task, "raise")
+    with pytest.raises(ValueError, match="poisoned genome"):
+        SerialExecutor(task).evaluate(g)
+    with ProcessExecutor(task, workers=2, chunk_size=2) as ex:
+        with pytest.raises(ValueError, match=r"rollout of genome 4 .*raised builtins.ValueError: poisoned genome") as info:
+            ex.evaluate(g)
+        assert info.value.genome_index == 4 and isinstance(info.value.__cause__, ValueError)
+        assert any(n.startswith("worker traceback") and "poisoned genome" in n for n in info.value.__notes__)
+        assert ex.stats["crashes"] == 0 and ex.stats["replaced_workers"] == 0  # no worker died
+        assert_same(serial, ex.evaluate(genomes))  # the same pool goes on
+    with ProcessExecutor(CrashingTask(claw_task, "raise_custom"), workers=2, chunk_size=2) as ex:
+        from e2r.executors import RolloutError
+
+        with pytest.raises(RolloutError, match=r"genome 4 .*TwoArgError: poisoned \(code 2\)"):
+            ex.evaluate(g)
+        assert ex.stats["crashes"] == 0
+
+
+def test_dask_rollout_exception_is_raised_with_the_genome_index(claw_task, genomes, serial):
+    pytest.importorskip("dask.distributed")
+    g = genomes[:4].copy()
+    g[3, 0] = POISON
+    with DaskExecutor(CrashingTask(claw_task, "raise"), workers=2, chunk_size=2) as ex:
+        with pytest.raises(ValueError, match=r"rollout of genome 3 .*Dask worker.*poisoned genome") as info:
+            ex.evaluate(g)
+        assert info.value.genome_index == 3
+        assert ex.stats["crashes"] == 0 and ex.stats["invalid_after_crash"] == 0
+        assert_same(serial, ex.evaluate(genomes[:4]), np.arange(4))

@@ -2,6 +2,11 @@
 
 ``executor.evaluate(genomes (n, d)) -> Outcomes`` (rows in genome order) and ``close()``.
 
+A Python exception raised by a rollout stops the batch in every executor, as in the serial one:
+the process pool and Dask re-raise it in the caller (same type when it can be rebuilt, else
+:class:`RolloutError`), naming the genome's row in the batch and carrying the worker's traceback.
+Only a worker *process* that dies counts as a crash (below).
+
 - :class:`SerialExecutor`: this process, one world.
 - :class:`ProcessExecutor`: ``workers`` local processes, each building its world once (then only
   restoring state); genomes go out in chunks, every rollout's outcome streams back as soon as it
@@ -25,7 +30,9 @@ import logging
 import math
 import multiprocessing as mp
 import os
+import pickle
 import time
+import traceback
 from dataclasses import fields
 from multiprocessing.connection import wait
 
@@ -38,6 +45,52 @@ log = logging.getLogger(__name__)
 
 EXECUTORS = ("serial", "process", "dask")
 _FIELDS = [f.name for f in fields(Outcomes)]
+
+
+class RolloutError(RuntimeError):
+    """A rollout raised a Python exception in a worker whose type could not be rebuilt in the
+    caller; the message names the genome's row and the original type (``genome_index`` attribute)."""
+
+
+def _error_payload(exc: BaseException) -> tuple:
+    """What a worker sends back for an exception: (pickled exception or None, type name, text, traceback)."""
+    try:
+        blob = pickle.dumps(exc)
+        pickle.loads(blob)
+    except Exception:  # unpicklable exception (e.g. holds a handle): send its text only
+        blob = None
+    return blob, f"{type(exc).__module__}.{type(exc).__qualname__}", str(exc), traceback.format_exc()
+
+
+def _rollout_exception(i: int, payload: tuple, where: str) -> BaseException:
+    """The exception to raise in the caller for genome ``i`` from a worker's :func:`_error_payload`:
+    the original type with the genome's row in its message (``__cause__``: the original, a note:
+    the worker's traceback), or :class:`RolloutError` when that type cannot be rebuilt."""
+    blob, tname, text, tb = payload
+    msg = f"the rollout of genome {i} (row {i} of the batch, on {where}) raised {tname}: {text}"
+    original = None
+    if blob is not None:
+        try:
+            original = pickle.loads(blob)
+        except Exception:  # pragma: no cover - checked when sent
+            original = None
+    new: BaseException | None = None
+    if original is not None:
+        try:
+            new = type(original)(msg)
+            if type(new) is not type(original) or str(new).find(f"genome {i}") < 0:
+                new = None
+        except Exception:  # a constructor that does not take one message
+            new = None
+    if new is None:
+        new = RolloutError(msg)
+    try:
+        new.genome_index = i
+    except AttributeError:  # pragma: no cover - slotted exception types
+        pass
+    new.add_note(f"worker traceback:\n{tb}")
+    new.__cause__, new.__suppress_context__ = original, True
+    return new
 
 
 def _put_row(out: Outcomes, i: int, one: Outcomes, j: int = 0) -> None:
@@ -104,7 +157,12 @@ def _worker_main(conn, task) -> None:  # pragma: no cover - runs in the worker p
                 break
             cid, idx, genomes = msg
             for i, g in zip(idx, genomes):
-                conn.send(("row", cid, int(i), task.evaluate(g[None])))
+                try:
+                    one = task.evaluate(g[None])
+                except Exception as exc:  # the rollout's own error: reported, not a crash; rest of chunk skipped
+                    conn.send(("error", cid, int(i), _error_payload(exc)))
+                    break
+                conn.send(("row", cid, int(i), one))
             conn.send(("done", cid, None, None))
     except (EOFError, KeyboardInterrupt, BrokenPipeError):
         pass
@@ -155,7 +213,12 @@ class ProcessExecutor(_Executor):
         crashes = collections.Counter()
         remaining = n
         cid = 0
+        error: tuple[int, tuple] | None = None  # (genome index, payload) of the first rollout exception
         while remaining:
+            if error is not None:  # hand out nothing more; wait for the busy workers' chunks, then raise
+                if not any(w.chunk is not None for w in self._pool):
+                    break
+                queue.clear()
             for i, w in enumerate(self._pool):  # hand out work to idle workers
                 if w.chunk is None and queue and not w.process.is_alive():  # died idle: replace, blame nobody
                     self.stats["crashes"] += 1
@@ -187,6 +250,9 @@ class ProcessExecutor(_Executor):
                                 _put_row(out, i, one)
                                 w.chunk.remove(i)
                                 remaining -= 1
+                            elif kind == "error":
+                                if error is None:
+                                    error = (i, one)
                             else:  # done
                                 w.chunk = None
                                 break
@@ -196,6 +262,8 @@ class ProcessExecutor(_Executor):
                         alive = False
                 if not alive:
                     remaining -= self._recover(w, queue, crashes, out)
+        if error is not None:
+            raise _rollout_exception(error[0], error[1], "a process-pool worker")
         return out
 
     def _recover(self, w: _Worker, queue, crashes, out: Outcomes) -> int:
@@ -267,7 +335,20 @@ def _dask_evaluate(task, genomes: np.ndarray) -> Outcomes:  # pragma: no cover -
     cached = _DASK_TASKS.get(key)
     if cached is None:
         cached = _DASK_TASKS[key] = task
-    return cached.evaluate(genomes)
+    parts = []
+    for j in range(len(genomes)):  # one at a time, so that an exception names its genome
+        try:
+            parts.append(cached.evaluate(genomes[j : j + 1]))
+        except Exception as exc:  # the rollout's own error, sent back as data (Dask would retry nothing)
+            return ("error", j, _error_payload(exc))
+    return Outcomes.concatenate(parts)
+
+
+def _dask_part(part, rows) -> Outcomes:
+    """A chunk's Outcomes, or the rollout exception it reports (for genome ``rows[j]``) raised."""
+    if isinstance(part, tuple) and part and part[0] == "error":
+        raise _rollout_exception(int(rows[part[1]]), part[2], "a Dask worker")
+    return part
 
 
 class DaskExecutor(_Executor):
@@ -326,6 +407,11 @@ class DaskExecutor(_Executor):
                 self.stats["crashes"] += 1
                 lost.extend(int(i) for i in c)
                 continue
+            try:
+                part = _dask_part(part, c)
+            except BaseException:
+                self.client.cancel(list(futures))
+                raise
             for j, i in enumerate(c):
                 _put_row(out, int(i), part, j)
         # Re-run the lost genomes one at a time, alone on the cluster, so that an innocent genome
@@ -334,7 +420,8 @@ class DaskExecutor(_Executor):
             for attempt in range(3):
                 self.client.wait_for_workers(1, timeout=120)
                 try:
-                    _put_row(out, i, self.client.submit(_dask_evaluate, self._task, g[[i]], pure=False).result())
+                    part = self.client.submit(_dask_evaluate, self._task, g[[i]], pure=False).result()
+                    _put_row(out, i, _dask_part(part, [i]))
                     break
                 except KilledWorker:
                     log.warning("genome %d keeps killing Dask workers: marked invalid", i)
