@@ -440,3 +440,26 @@ def test_paper_defaults_are_pinned():
     assert algo.next_batch_size == 100  # generation 0 is mu rollouts, then lambda per generation
     algo.tell(algo.ask(), toy_outcomes(np.zeros((100, 22)) + 0.95))  # all invalid
     assert algo.next_batch_size == 50
+
+
+def test_random_search_does_not_depend_on_the_eligibility_convention():
+    """Random reads no descriptor: outcomes blanked under Morel's convention (the package's before
+    issue 10) or under the default give the same genomes and successes, so its benchmark runs
+    are unchanged by the eligibility change."""
+    from e2r.outcome import eligibility
+
+    def morel_outcomes(x):
+        out = toy_outcomes(x)
+        for name, mask in eligibility(out.valid, out.touched, out.success, "morel").items():
+            getattr(out, name)[~mask] = np.nan
+        return out
+
+    a, b = RandomSearch(DIM, **SMALL), RandomSearch(DIM, **SMALL)
+    for _ in range(6):
+        xa, xb = a.ask(), b.ask()
+        np.testing.assert_array_equal(xa, xb)
+        a.tell(xa, toy_outcomes(xa))
+        b.tell(xb, morel_outcomes(xb))
+    np.testing.assert_array_equal(a.successes.genomes, b.successes.genomes)
+    assert len(a.successes) > 0
+    assert "eligibility" not in a.config  # nor does its configuration (same run digest as before)
