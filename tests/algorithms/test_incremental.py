@@ -232,3 +232,18 @@ def test_real_physics_e2r_run_identical_to_reference_path(claw_task, claw_genome
         assert algo.n_regenerations >= 2 and len(algo.successes) >= 4
     assert n_rollouts[1] == n_rollouts[0]  # the reference run asked for no other genome
     assert_same_state(*states)
+
+
+def test_regeneration_follows_a_replaced_success_archive():
+    """Successes cleared and re-added (a different archive of a larger size): the kept novelty
+    is rebuilt, not extended."""
+    rng = np.random.default_rng(4)
+    algos = [E2R(DIM, seed=0, mu=20, lambda_=8), E2R(DIM, seed=0, mu=20, lambda_=8)]
+    algos[1].reference_knn = True
+    for n in (60, 90):
+        g, out = success_outcomes(n, rng, grid=False)
+        for algo in algos:
+            algo.successes.clear()
+            algo.successes.add(g, out, np.arange(n), 1)
+        new, ref = (a.regeneration_indices() for a in algos)
+        assert np.array_equal(new, ref)

@@ -155,6 +155,7 @@ class E2R(NoveltyAlgorithm):
         self.n_regenerations = 0
         self.last_regeneration = np.zeros(0, np.int64)  # rows of a_s that formed the last regenerated population
         self._success_novelty: dict[str, _SuccessNovelty] = {}  # kept between regenerations (a cache)
+        self._success_novelty_epoch = -1  # epoch of the success archive it was built over
 
     @property
     def config(self) -> dict[str, Any]:
@@ -208,8 +209,9 @@ class E2R(NoveltyAlgorithm):
         """Bring the kept success-archive novelty up to the archive (new rows only)."""
         n_s = len(self._successes)
         done = len(next(iter(self._success_novelty.values())).row) if self._success_novelty else 0
-        if done > n_s:  # the archive was replaced: start over
+        if done > n_s or self._success_novelty_epoch != self._successes.epoch:  # archive replaced: start over
             self._success_novelty, done = {}, 0
+            self._success_novelty_epoch = self._successes.epoch
         if done == n_s:
             return
         desc = self.descriptors(self._successes.descriptor_outcomes[done:n_s])

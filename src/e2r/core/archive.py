@@ -101,6 +101,12 @@ class SuccessArchive:
     def __len__(self) -> int:
         return len(self._store)
 
+    @property
+    def epoch(self) -> int:
+        """Changes when the archive is cleared or loaded (rows ``[0, len)`` are otherwise never
+        changed): caches built over the archive check it (see :class:`ArrayStore`)."""
+        return self._store.epoch
+
     def add(self, genomes: np.ndarray, outcomes: Outcomes, rollout_index: np.ndarray, generation: np.ndarray) -> None:
         batch = {"genome": np.asarray(genomes, np.float64), "rollout_index": np.asarray(rollout_index, np.int64)}
         batch["generation"] = np.broadcast_to(np.asarray(generation, np.int64), (len(genomes),))
