@@ -39,10 +39,14 @@ def measure(robot: str, obj: str, grasps: int, trials: int, criteria: list[str],
     t0 = time.process_time()
     nominal = task.evaluate(g)
     t_nominal = (time.process_time() - t0) / max(1, len(g))
-    g = g[nominal.success]
+    held = bool(nominal.success.any())
+    if held:
+        g = g[nominal.success]
+    # else: the grasps were made in PyBullet and fail on this backend; their trials are still timed
+    # (full episodes without the 1 s hold, so the rate is an upper bound), and the row says so
     rt = RobustnessTask(task, seed=seed)
     d = task.genome_dim
-    out: dict = {"backend": backend, "robot": robot, "object": obj, "grasps": len(g), "build_cpu_s": build, "nominal_cpu_s": t_nominal,
+    out: dict = {"backend": backend, "robot": robot, "object": obj, "grasps": len(g), "nominal_successes": held, "build_cpu_s": build, "nominal_cpu_s": t_nominal,
                  "criteria": {}}
     for c in criteria:
         rows = np.zeros((len(g) * trials, d + 3))
@@ -92,7 +96,9 @@ def main() -> None:
             all_per_trial.append(r["per_trial_s"])
             if c == "mdr":
                 mdr_per_trial.append(r["per_trial_s"])
-        print(f"| {robot} | {obj} | {m['grasps']} | {m['nominal_cpu_s']:.3f} | " + " | ".join(cells) + " |", flush=True)
+        note = "" if m["nominal_successes"] else " (none succeeds here: timed without hold)"
+        print(f"| {robot} | {obj} | {m['grasps']}{note} | {m['nominal_cpu_s']:.3f} | " + " | ".join(cells) + " |",
+              flush=True)
     per = float(np.mean(mdr_per_trial or all_per_trial))
     hours = per * 50_000 / 2 / args.efficiency / 3600
     print(f"\nmean CPU s per {'mdr ' if mdr_per_trial else ''}trial: {per:.3f} ({1 / per:.2f} trials per CPU s); "
