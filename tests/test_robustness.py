@@ -104,6 +104,9 @@ def test_select_robust_and_diverse(tmp_path, capsys):
     assert sel.robustness.score("mdr").tolist() == [1.0, 0.9]
     assert json.loads((d / "best" / "summary.json").read_text())["successes"] == 2
     assert json.loads((d / "best" / "config.json").read_text())["run"]["robot"] == "kuka_claw"
+    from e2r.report import plot
+
+    assert {p.name for p in plot(d / "best")} == {"fig1_paths.png", "fig4_coverage.png"}  # e2r plot reads it
     # diversity alone, and a threshold nothing reaches
     assert select(d, 3, tmp_path / "any", min_robustness=0)["indices"] == [1, 4, 3]
     weak = write_rep(tmp_path / "weak", b2[:2], scores=[0.1, 0.3])

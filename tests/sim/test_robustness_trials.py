@@ -61,6 +61,12 @@ def test_robust_scores_high_fragile_scores_low(tmp_path, claw_task, grasps):
     with np.load(d / "robustness.npz", allow_pickle=False) as z:
         assert z["osdr_trials"].shape == (2, 5) and z["osdr_trials"].dtype == np.int8
     assert json.loads((d / "robustness.json").read_text())["format"] == "e2r.robustness/1"
+    # the robust one is selected, as a run directory that replay reproduces
+    from e2r.replay import replay
+    from e2r.robustness import select
+
+    assert select(d, 1, "best")["indices"] == [ROBUST]
+    assert replay(d / "best", 0)["reproduced"]
 
 
 def test_bit_identical_across_workers_and_resume(tmp_path, claw_task, grasps):
