@@ -1,4 +1,4 @@
-"""Command line: ``e2r robots | objects | rollout | run | compare | robustness | select | plot | replay | assets import-object``.
+"""Command line: ``e2r robots | objects | rollout | run | compare | robustness | select | plot | replay | export | view | assets import-object``.
 
 User errors print one line (``e2r: error: ...``) and exit with status 2, without a traceback.
 """
@@ -413,11 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--out", required=True, metavar="SUBDIR", help="output run directory (relative: inside DIR)")
     se.add_argument("--force", action="store_true", help="overwrite a non-selection directory")
     se.set_defaults(func=_cmd_select)
+    from e2r.export import add_export_parser
     from e2r.replay import add_replay_parser
     from e2r.report import add_plot_parser
 
     add_plot_parser(sub)
     add_replay_parser(sub)
+    add_export_parser(sub)
     return parser
 
 

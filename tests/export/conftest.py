@@ -1,0 +1,40 @@
+"""Run directories made from the stored kuka_claw + pb_mug successes (tests/fixtures), for export and view."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from e2r.core.archive import SuccessArchive
+from e2r.repertoire import save_repertoire
+
+
+def write_run(d: Path, task, genomes: np.ndarray, outcomes, algo: str = "e2r", seed: int = 0,
+              rollout_index=None) -> Path:
+    """A run directory (config.json + repertoire) holding ``genomes`` as its successes."""
+    d.mkdir(parents=True, exist_ok=True)
+    archive = SuccessArchive(genomes.shape[1])
+    if len(genomes):
+        idx = np.arange(len(genomes)) if rollout_index is None else np.asarray(rollout_index)
+        archive.add(genomes, outcomes, idx, np.zeros(len(genomes), np.int64))
+    run = {"robot": task.robot.name, "object": task.object.name, "algo": algo, "seed": seed}
+    (d / "config.json").write_text(json.dumps({"run": run}))
+    save_repertoire(d, archive, meta={**run, "genome_dim": task.genome_dim, "episode_steps": task.episode_steps})
+    return d
+
+
+@pytest.fixture(scope="session")
+def claw_successes(claw_task, claw_genomes):
+    """The stored successes and their outcomes (evaluated once)."""
+    g = claw_genomes["success"]
+    out = claw_task.evaluate(g)
+    assert out.success.all()
+    return g, out
+
+
+@pytest.fixture(scope="session")
+def claw_run(tmp_path_factory, claw_task, claw_successes) -> Path:
+    """A run with 3 stored successes."""
+    g, out = claw_successes
+    return write_run(tmp_path_factory.mktemp("export") / "run", claw_task, g[:3], out[np.arange(3)])
