@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import write_run
+from export_helpers import write_run
 from e2r.cli import main
 from e2r.errors import E2RError
 from e2r.export import _parse_indices, export
@@ -81,6 +81,26 @@ def test_csv_export_with_robustness_scores(claw_run, tmp_path):
         m = sum(1 for _ in fh)
     assert m == n + 1 and mhead[-4:] == [f"contact_{f}" for f in CONTACT_FLAGS]
     assert json.loads((tmp_path / "c" / "meta.json").read_text())["robustness_criteria"] == ["mdr", "osdr"]
+
+
+def test_scores_of_e2r_robustness_are_read(claw_run, tmp_path):
+    """The file of ``e2r robustness`` (scores of evaluated rows, ``grasp_index``) lands on repertoire rows."""
+    import shutil
+
+    from e2r.export.robustness import robustness_scores
+
+    run = tmp_path / "run"
+    shutil.copytree(claw_run, run)
+    np.savez(run / "robustness.npz", grasp_index=np.array([2, 0]), osdr_score=np.array([0.25, 0.75]),
+             osdr_lo=np.array([0.1, 0.5]), osdr_k=np.array([1, 3]), osdr_n=np.array([4, 4]))
+    from e2r.robustness import FORMAT
+
+    (run / "robustness.json").write_text(json.dumps({"format": FORMAT, "trials": {"osdr": 4}, "seed": 0}))
+    s = robustness_scores(run, 3)
+    assert list(s) == ["osdr"] and s["osdr"][0] == 0.75 and np.isnan(s["osdr"][1]) and s["osdr"][2] == 0.25
+    export(run, "json", tmp_path / "j", indices=[2])
+    doc = json.loads((tmp_path / "j" / "grasp_00002.json").read_text())
+    assert doc["robustness_osdr"] == 0.25
 
 
 def test_hdf5_robomimic_layout(claw_run, tmp_path):

@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import write_run
+from export_helpers import write_run
 from e2r.cli import main
 from e2r.errors import E2RError
 from e2r.export.view import build_view, decimate

@@ -79,6 +79,10 @@ def load_run(run_dir: str | os.PathLike):
         raise E2RError(f"{d} is a campaign; export one of its runs: {d}/runs/<robot>/<object>/<algo>/s<seed>")
     robot, obj = _read_run(d)
     cfg = json.loads((d / "config.json").read_text())
+    backend = cfg.get("run", {}).get("sim") or cfg.get("task", {}).get("backend") or "pybullet"
+    if backend != "pybullet":
+        raise E2RError(f"{d} was run with the {backend} backend; e2r export and view re-run grasps in PyBullet "
+                       "only: export a PyBullet run")
     rep = load_repertoire(d)
     return robot, obj, cfg, rep
 
@@ -92,6 +96,9 @@ def pick_indices(d: Path, n: int, indices=None, select=None) -> list[int]:
 
         s = Path(select)
         s = s if s.is_absolute() or s.exists() else d / s
+        if not (s / "repertoire.json").is_file():
+            raise E2RError(f"--select {select}: no repertoire in {s}; give a selection made from {d} "
+                           "(e.g. e2r select DIR --k K --out SUBDIR)")
         sel = load_repertoire(s)
         mine = {int(r): i for i, r in enumerate(load_repertoire(d).rollout_index)}
         out = []
