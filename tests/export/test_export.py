@@ -132,13 +132,34 @@ def test_hdf5_robomimic_layout(claw_run, tmp_path):
 
 
 def test_robomimic_reads_it_back_when_installed(claw_run, tmp_path):
+    """Where robomimic is installed: its file utilities and its training dataset class read the file."""
     file_utils = pytest.importorskip("robomimic.utils.file_utils", reason="robomimic is not installed")
+    import robomimic.utils.obs_utils as obs_utils
+    from robomimic.utils.dataset import SequenceDataset
+
     out = tmp_path / "demo.hdf5"
-    export(claw_run, "hdf5", out, indices=[0])
+    export(claw_run, "hdf5", out, indices=[0, 1])
     meta = file_utils.get_env_metadata_from_dataset(str(out))
-    assert meta["env_name"] == "e2r/kuka_claw/pb_mug"
-    shape = file_utils.get_shape_metadata_from_dataset(str(out), all_obs_keys=["robot0_joint_pos", "object"])
-    assert shape["ac_dim"] == 8
+    assert meta["env_name"] == "e2r/kuka_claw/pb_mug" and meta["env_kwargs"]["arm_joints"][0] == "J0"
+    keys = ["robot0_joint_pos", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
+    obs_utils.initialize_obs_utils_with_obs_specs({"obs": {"low_dim": keys, "rgb": []}})
+    shape = file_utils.get_shape_metadata_from_dataset(str(out), all_obs_keys=keys)
+    assert shape["ac_dim"] == 8 and shape["all_shapes"]["object"] == [7]
+    ds = SequenceDataset(hdf5_path=str(out), obs_keys=keys, dataset_keys=("actions", "rewards", "dones"),
+                         load_next_obs=True, frame_stack=1, seq_length=10, pad_frame_stack=True, pad_seq_length=True,
+                         get_pad_mask=False, goal_mode=None, hdf5_cache_mode="low_dim", hdf5_use_swmr=True,
+                         hdf5_normalize_obs=False, filter_by_attribute=None)
+    assert len(ds) == 2 * 560 and ds.n_demos == 2
+    item = ds[100]
+    assert item["actions"].shape == (10, 8) and item["obs"]["robot0_joint_pos"].shape == (10, 7)
+    with h5py_file(out) as f:
+        assert np.allclose(item["actions"][0], f["data/demo_0/actions"][100])
+
+
+def h5py_file(path):
+    import h5py
+
+    return h5py.File(path, "r")
 
 
 def test_select_a_sub_repertoire(claw_run, claw_task, claw_successes, tmp_path):

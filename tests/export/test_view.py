@@ -25,6 +25,8 @@ def campaign(tmp_path_factory, claw_task, claw_successes):
     d = tmp_path_factory.mktemp("view") / "camp"
     write_run(d / "runs/kuka_claw/pb_mug/e2r/s0", claw_task, g[:6], out[np.arange(6)])
     write_run(d / "runs/kuka_claw/pb_mug/random/s1", claw_task, g[6:9], out[np.arange(6, 9)], algo="random", seed=1)
+    np.savez(d / "runs/kuka_claw/pb_mug/e2r/s0/robustness.npz", grasp_index=np.arange(6),
+             mdr_score=np.array([0.9, 0.2, 0.6, 0.1, np.nan, 0.3]))  # 2 of the 6 at >= 0.5, 1 unscored
     return d
 
 
@@ -51,7 +53,8 @@ def test_page_is_self_contained_and_holds_every_grasp(page):
     assert len(doc["grasps"]) == 9 and sum("a" in g for g in doc["grasps"]) == 3
     assert {g["run"] for g in doc["grasps"] if "a" in g} == {0, 1}  # animations spread over the runs
     assert all(2 <= len(g["p"]) <= 24 and len(g["p"]) == len(g["t"]) for g in doc["grasps"])
-    assert doc["object"] and doc["links"] and doc["table"]
+    assert doc["object"] and doc["links"] and doc["table"] and doc["criteria"] == ["mdr"]
+    assert [g["rob"].get("mdr") for g in doc["grasps"][:6]] == [0.9, 0.2, 0.6, 0.1, None, 0.3]
     a = doc["anim"]["0"]
     assert len(a["L"]) == len(a["O"]) == len(a["T"]) and len(a["L"][0]) == len(doc["home"])
     assert res["bytes"] < 6_500_000  # plotly.js is ~4.8 MB of it
@@ -128,6 +131,11 @@ def test_page_in_headless_chromium(page, tmp_path):
     assert int(attrs["data-grasps"]) == int(attrs["data-drawn-paths"]) == int(attrs["data-traced-paths"]) == 9
     frames = len(_data(path)["anim"]["0"]["L"])
     assert int(attrs["data-animated-frames"]) == frames  # the click handler's animation ran to its end
+    # the filters: robustness >= 0.5 keeps 2 scored e2r grasps, the unscored one and the 3 random ones
+    dom = _chromium(browser, tmp_path, url + "#robust=0.5&crit=mdr", "--dump-dom")
+    assert re.search(r'data-drawn-paths="6"', dom.stdout) and re.search(r'data-traced-paths="6"', dom.stdout)
+    dom = _chromium(browser, tmp_path, url + "#robust=0.5&crit=mdr&algos=e2r", "--dump-dom")
+    assert re.search(r'data-drawn-paths="3"', dom.stdout) and re.search(r'data-traced-paths="3"', dom.stdout)
     shot = tmp_path / "shot.png"
     _chromium(browser, tmp_path, url, f"--screenshot={shot}")
     im = np.asarray(Image.open(shot).convert("RGB"), np.int64)

@@ -13,9 +13,10 @@ pair with ``--robot`` and ``--object`` when it holds several).
 
 For tests and scripts the page keeps ``window.e2rView`` (``ready``, ``drawnPaths()``,
 ``grasps``, ``animate(g)``) and mirrors it on ``<body>``: ``data-ready``, ``data-drawn-paths``,
-``data-grasps``, ``data-errors`` (console errors and uncaught exceptions, counted). Opening it as
+``data-grasps``, ``data-traced-paths`` (paths in the plotted trace), ``data-errors`` (console errors and uncaught exceptions, counted). Opening it as
 ``page.html#grasp=G`` animates grasp ``G`` (its position in the page, runs in order) at once
 (``&frame=F``: stop at frame F); ``data-animated-frames`` is set when the animation ends.
+``#robust=R&crit=C&algos=A,B`` sets the filters (robustness >= R on criterion C, algorithms A, B).
 """
 
 from __future__ import annotations
@@ -370,10 +371,10 @@ _TEMPLATE = r"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>%TITLE%</title>
 <style>
 body{font-family:system-ui,sans-serif;margin:0;display:flex;height:100vh;color:#222}
-#side{width:270px;padding:10px;overflow-y:auto;border-right:1px solid #ccc;font-size:13px}
-#plot{flex:1;min-width:0}
+#side{width:270px;flex:none;box-sizing:border-box;padding:10px;overflow-y:auto;border-right:1px solid #ccc;font-size:13px}
+#plot{flex:1;min-width:0;height:100vh}
 h1{font-size:15px;margin:4px 0 8px}
-fieldset{border:1px solid #ddd;margin:0 0 8px;padding:4px 8px}
+fieldset{border:1px solid #ddd;margin:0 0 8px;padding:4px 8px;min-width:0}
 label{display:block;white-space:nowrap;overflow:hidden;text-overflow:ellipsis}
 #info{margin-top:8px;color:#444}
 </style></head>
@@ -449,7 +450,9 @@ function redraw(){var x=[],y=[],z=[],c=[],cd=[],cx=[],cy=[],cz=[],ccd=[];shown=[
  var u={x:[x,cx],y:[y,cy],z:[z,cz],customdata:[cd,ccd],'line.color':[c,undefined],'line.cmax':[tmax,undefined]};
  Plotly.restyle(gd,u,[T_PATH,T_CONTACT]);
  document.getElementById('count').textContent=shown.length+' of '+D.grasps.length+' grasps shown';
- document.body.setAttribute('data-drawn-paths',String(shown.length));}
+ document.body.setAttribute('data-drawn-paths',String(shown.length));
+ var xs=gd.data[T_PATH].x,nn=0;for(var q=0;q<xs.length;q++)if(xs[q]===null)nn++;  // paths in the plotted trace
+ document.body.setAttribute('data-traced-paths',String(nn));}
 var timer=null;
 function animate(gi,stop){var g=D.grasps[gi];if(timer){clearInterval(timer);timer=null;}
  var info=document.getElementById('info');var lab=D.runs[g.run].label+' grasp '+g.i+' (first touch at step '+g.tt+')';
@@ -467,12 +470,16 @@ var layout={margin:{l:0,r:0,t:0,b:0},showlegend:false,uirevision:'keep',
  xaxis:ax(0,'x (m)'),yaxis:ax(1,'y (m)'),zaxis:ax(2,'z (m)'),
  camera:{eye:{x:0.85,y:-0.85,z:0.45},center:{x:0,y:0,z:-0.05}}}};
 Plotly.newPlot(gd,traces,layout,{responsive:true,displaylogo:false}).then(function(){
+ var hs=location.hash,hm;  // #robust=0.5&crit=osdr&algos=e2r,random: set the filters (scripts, tests)
+ if((hm=/crit=([\w-]+)/.exec(hs)))crit.value=hm[1];
+ if((hm=/robust=([\d.]+)/.exec(hs))){rob.value=hm[1];document.getElementById('robv').textContent=rob.value;}
+ if((hm=/algos=([\w,-]*)/.exec(hs))){var want=hm[1].split(',');algos.forEach(function(a,k){onAlgo[a]=want.indexOf(a)>=0;
+  document.getElementById('algos').querySelectorAll('input')[k].checked=onAlgo[a];});}
  redraw();gd.on('plotly_click',function(ev){var p=ev.points&&ev.points[0];if(!p)return;var gi=p.customdata;
   if(gi!==undefined&&gi>=0)animate(gi);});
  window.e2rView={ready:true,grasps:D.grasps.length,drawnPaths:function(){
   var xs=gd.data[T_PATH].x,n=0;for(var q=0;q<xs.length;q++)if(xs[q]===null)n++;return n;},animate:animate,traces:function(){return gd.data.length;}};
  document.body.setAttribute('data-grasps',String(D.grasps.length));
- document.body.setAttribute('data-traced-paths',String(window.e2rView.drawnPaths()));
  document.body.setAttribute('data-ready','1');
  var m=/grasp=(\d+)/.exec(location.hash),st=/frame=(\d+)/.exec(location.hash);
  if(m)animate(parseInt(m[1]),st?parseInt(st[1]):undefined);});
