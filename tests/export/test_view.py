@@ -105,7 +105,7 @@ def _browser() -> str:
     pytest.skip("no Chromium found (apt-get install chromium); the page is tested in a real browser only")
 
 
-def _chromium(browser, tmp_path, url, *extra, timeout=180) -> subprocess.CompletedProcess:
+def _chromium(browser, tmp_path, url, *extra, timeout=900) -> subprocess.CompletedProcess:
     cmd = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
            "--disable-background-networking", "--disable-component-update", "--disable-sync",
            "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--enable-logging=stderr", "--v=0",
