@@ -131,6 +131,8 @@ def test_page_in_headless_chromium(page, tmp_path):
     assert int(attrs["data-grasps"]) == int(attrs["data-drawn-paths"]) == int(attrs["data-traced-paths"]) == 9
     frames = len(_data(path)["anim"]["0"]["L"])
     assert int(attrs["data-animated-frames"]) == frames  # the click handler's animation ran to its end
+    dom = _chromium(browser, tmp_path, url + "#grasp=6&frame=3", "--dump-dom")  # one frame of the first random grasp
+    assert "random/s1 grasp 0 (first touch at step" in dom.stdout and "t = 0.40 s" in dom.stdout
     # the filters: robustness >= 0.5 keeps 2 scored e2r grasps, the unscored one and the 3 random ones
     dom = _chromium(browser, tmp_path, url + "#robust=0.5&crit=mdr", "--dump-dom")
     assert re.search(r'data-drawn-paths="6"', dom.stdout) and re.search(r'data-traced-paths="6"', dom.stdout)

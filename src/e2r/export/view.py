@@ -15,7 +15,7 @@ For tests and scripts the page keeps ``window.e2rView`` (``ready``, ``drawnPaths
 ``grasps``, ``animate(g)``) and mirrors it on ``<body>``: ``data-ready``, ``data-drawn-paths``,
 ``data-grasps``, ``data-traced-paths`` (paths in the plotted trace), ``data-errors`` (console errors and uncaught exceptions, counted). Opening it as
 ``page.html#grasp=G`` animates grasp ``G`` (its position in the page, runs in order) at once
-(``&frame=F``: stop at frame F); ``data-animated-frames`` is set when the animation ends.
+(``&frame=F``: show frame F only); ``data-animated-frames`` is set when the animation ends.
 ``#robust=R&crit=C&algos=A,B`` sets the filters (robustness >= R on criterion C, algorithms A, B).
 """
 
@@ -458,10 +458,12 @@ function animate(gi,stop){var g=D.grasps[gi];if(timer){clearInterval(timer);time
  var info=document.getElementById('info');var lab=D.runs[g.run].label+' grasp '+g.i+' (first touch at step '+g.tt+')';
  if(g.a===undefined){info.textContent=lab+': path only (re-write the page with a larger --animate to animate it)';return false;}
  var A=D.anim[String(g.a)],f=0;info.textContent=lab+(A.ok?'':' - the re-run did not reproduce it');
- timer=setInterval(function(){var r=robotXYZ(A.L[f]);var upd={x:[r[0]],y:[r[1]],z:[r[2]]};var idx=[T_ROBOT];
-  if(D.objectLocal){var o=placed(D.objectLocal,A.O[f]);upd.x.push(o[0]);upd.y.push(o[1]);upd.z.push(o[2]);idx.push(T_OBJ);}
-  Plotly.restyle(gd,upd,idx);info.textContent=lab+': t = '+A.T[f].toFixed(2)+' s';f++;
-  if(f>=A.L.length||(stop!==undefined&&f>stop)){clearInterval(timer);timer=null;document.body.setAttribute('data-animated-frames',String(f));}},60);
+ function show(k){var r=robotXYZ(A.L[k]);var upd={x:[r[0]],y:[r[1]],z:[r[2]]};var idx=[T_ROBOT];
+  if(D.objectLocal){var o=placed(D.objectLocal,A.O[k]);upd.x.push(o[0]);upd.y.push(o[1]);upd.z.push(o[2]);idx.push(T_OBJ);}
+  Plotly.restyle(gd,upd,idx);info.textContent=lab+': t = '+A.T[k].toFixed(2)+' s';}
+ if(stop!==undefined){show(Math.min(stop,A.L.length-1));return true;}  // one frame (#grasp=G&frame=F)
+ timer=setInterval(function(){show(f);f++;
+  if(f>=A.L.length){clearInterval(timer);timer=null;document.body.setAttribute('data-animated-frames',String(f));}},60);
  return true;}
 var R=D.range,ext=[0,1,2].map(function(a){return R[1][a]-R[0][a];}),big=Math.max.apply(null,ext);
 function ax(a,t){return {title:{text:t},range:[R[0][a],R[1][a]],autorange:false};}
