@@ -60,3 +60,26 @@ def test_bad_perturbation():
         Perturbation(rolling_friction=-1.0)
     with pytest.raises(E2RError, match="object_offset"):
         Perturbation(object_offset=(0.0, 1.0))
+
+
+def test_perturbation_on_mujoco(claw_genomes):
+    """The same hook on the MuJoCo backend, when it is there: applied, recorded, undone."""
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is None or importlib.util.find_spec("e2r.physics.mujoco") is None:
+        pytest.skip("no MuJoCo backend in this installation")
+    from e2r import make_task
+
+    task = make_task("kuka_claw", "pb_mug", backend="mujoco")
+    try:
+        g = claw_genomes["success"][:1]
+        nominal = task.evaluate(g)
+        mass0 = task.world.object_dynamics()[0]
+        p = Perturbation(object_offset=(0.03, 0.0, 0.0), mass_scale=2.0, arm_noise=(0.004,) * 7, noise_seed=3)
+        out = task.evaluate(g, [p])
+        rec = dict(zip(RECORD_FIELDS, out.perturbation[0]))
+        assert rec["dx"] == 0.03 and rec["mass"] == pytest.approx(2 * mass0) and rec["noise_seed"] == 3
+        assert not _same(out, nominal)
+        assert _same(task.evaluate(g), nominal) and task.world.object_dynamics()[0] == mass0
+    finally:
+        task.close()
