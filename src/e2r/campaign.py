@@ -67,6 +67,37 @@ class Campaign:
         return {"format": FORMAT, **asdict(self)}
 
 
+def validate(c: Campaign) -> None:
+    """Check every cell's run configuration (names, model files, hyper-parameters, budget) before
+    any run starts; raises one E2RError listing each distinct problem with the cells it hits."""
+    from e2r.run import RunConfig, make_algorithm
+    from e2r.task import make_task
+
+    problems: dict[str, list[str]] = {}
+    dims: dict[tuple[str, str], int | E2RError] = {}
+    for robot, obj, algo, seed in c.cells():
+        name = f"{robot}/{obj}/{algo}/s{seed}"
+        try:
+            if (robot, obj) not in dims:
+                try:
+                    dims[robot, obj] = make_task(robot, obj).genome_dim
+                except E2RError as exc:
+                    dims[robot, obj] = exc
+            dim = dims[robot, obj]
+            if isinstance(dim, E2RError):
+                raise dim
+            cfg = RunConfig(robot=robot, object=obj, algo=algo, budget=c.budget, seed=seed, params=dict(c.params))
+            make_algorithm(cfg.resolved(), dim)
+        except E2RError as exc:
+            problems.setdefault(str(exc), []).append(name)
+    if problems:
+        parts = []
+        for msg, names in problems.items():
+            where = names[0] if len(names) == 1 else f"{names[0]} and {len(names) - 1} more run(s)"
+            parts.append(f"{where}: {msg}")
+        raise E2RError(f"the campaign cannot run, nothing was started: {'; '.join(parts)}")
+
+
 def run_dir(out: Path, robot: str, obj: str, algo: str, seed: int) -> Path:
     return Path(out) / "runs" / robot / obj / algo / f"s{seed}"
 
@@ -109,11 +140,36 @@ def load_campaign(out: Path) -> Campaign:
         raise E2RError(f"{p} is corrupt ({exc}); start the campaign in a new --out") from None
 
 
+FAILED_FILE = "failed.json"
+"""Written into a run directory whose last ``e2r run`` failed: ``{"exit": code, "reason": one line}``."""
+
+
+def failure_reason(text: str, rc: int) -> str:
+    """One line saying why a run failed: its last ``e2r:`` message, else its last line, else the exit code."""
+    lines = [x.strip() for x in text.splitlines() if x.strip()]
+    own = [x for x in lines if x.startswith("e2r:")]
+    if own:
+        return own[-1].removeprefix("e2r: error: ").removeprefix("e2r: ")
+    if rc < 0:
+        return f"killed by signal {-rc}" + (f" (last output: {lines[-1]})" if lines else "")
+    return lines[-1] if lines else f"exit code {rc}, no message"
+
+
+def read_failure(d: Path) -> dict | None:
+    """The ``failed.json`` of run directory ``d`` (None when absent or unreadable)."""
+    try:
+        doc = json.loads((Path(d) / FAILED_FILE).read_text())
+        return doc if isinstance(doc, dict) else None
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
 def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: bool = True) -> dict:
     """Run (or resume) every cell of ``c`` into ``out``, ``jobs`` at a time.
 
-    Returns counts ``{"done", "ran", "failed"}``; failed runs are logged (their ``stderr.log``)
-    and left for the next call to resume.
+    Returns counts ``{"done", "ran", "failed"}`` and ``failures``: ``[{"run", "dir", "exit",
+    "reason"}]``. A failed run gets a ``failed.json`` (its one-line reason, also in the report) and
+    its ``stderr.log``; the next call tries it again.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -140,24 +196,36 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
         bar = tqdm(total=len(c.cells()), initial=done, unit="run", dynamic_ncols=True)
     failed = 0
 
-    def one(item) -> tuple[tuple, int, float]:
+    failures: list[dict] = []
+
+    def one(item) -> tuple[tuple, int, float, str]:
         robot, obj, algo, seed, d, state = item
         d.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         with open(d / "stderr.log", "ab") as err:
+            start = err.tell()
             rc = subprocess.run(run_command(c, d, robot, obj, algo, seed, state), stdout=subprocess.DEVNULL,
                                 stderr=err).returncode
-        return item, rc, time.perf_counter() - t0
+        reason = ""
+        if rc != 0:
+            with open(d / "stderr.log", "rb") as fh:
+                fh.seek(start)
+                reason = failure_reason(fh.read().decode(errors="replace"), rc)
+            write_json(d / FAILED_FILE, {"exit": rc, "reason": reason})
+        else:
+            (d / FAILED_FILE).unlink(missing_ok=True)
+        return item, rc, time.perf_counter() - t0, reason
 
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         futures = [pool.submit(one, item) for item in todo]
         try:
             for fut in as_completed(futures):
-                item, rc, wall = fut.result()
+                item, rc, wall, reason = fut.result()
                 name = "/".join([item[0], item[1], item[2], f"s{item[3]}"])
                 if rc != 0:
                     failed += 1
-                    log.warning("run %s failed (exit %d, %.0f s); see %s; e2r compare resumes it", name, rc, wall,
+                    failures.append({"run": name, "dir": str(item[4]), "exit": rc, "reason": reason})
+                    log.warning("run %s failed (exit %d, %.0f s): %s; see %s", name, rc, wall, reason,
                                 item[4] / "stderr.log")
                 else:
                     log.info("run %s finished in %.0f s", name, wall)
@@ -170,4 +238,4 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
             raise
     if bar is not None:
         bar.close()
-    return {"done": done, "ran": len(todo) - failed, "failed": failed}
+    return {"done": done, "ran": len(todo) - failed, "failed": failed, "failures": failures}

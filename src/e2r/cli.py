@@ -62,15 +62,22 @@ def _cmd_import_object(args: argparse.Namespace) -> int:
 
 
 def _load_genomes(path: str) -> np.ndarray:
+    """A numeric ``.npy`` array read without pickle; E2RError (one line) for anything else."""
+    from e2r.storage import npy_problem
+
     p = Path(path)
     if not p.is_file():
         raise E2RError(f"genome file not found: {p}")
     try:
         g = np.load(p, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise E2RError(f"cannot read {p} as a .npy array of genomes ({exc}); save one with numpy.save") from None
+    except (ValueError, OSError, EOFError):
+        raise E2RError(f"cannot read {p} as genomes: it is {npy_problem(p)}; save an (n, d) float array with "
+                       "numpy.save('genomes.npy', array)") from None
     if not isinstance(g, np.ndarray):
         raise E2RError(f"{p} is not a single .npy array (an .npz archive?); save one with numpy.save")
+    if g.dtype == bool or not (np.issubdtype(g.dtype, np.integer) or np.issubdtype(g.dtype, np.floating)):
+        raise E2RError(f"{p} holds {g.dtype} values ({g.dtype.name}), not numbers; save an (n, d) float array in "
+                       "[-1, 1] with numpy.save")
     return g
 
 
@@ -121,6 +128,16 @@ def _read_toml(path: str) -> dict:
         raise E2RError(f"config file {p}: unknown key(s) {unknown}; valid: {', '.join(RUN_KEYS)} and a [params] table")
     if not isinstance(doc.get("params", {}), dict):
         raise E2RError(f"config file {p}: 'params' must be a table of hyper-parameters")
+    from e2r.run import _is_int, _shown
+
+    for key in RUN_KEYS:
+        if key in doc:
+            ok = _is_int(doc[key]) if key in ("budget", "seed", "checkpoint_every") else isinstance(doc[key], str)
+            if not ok:
+                want = "an integer" if key in ("budget", "seed", "checkpoint_every") else "a name (a string)"
+                example = {"budget": "1000", "seed": "0", "checkpoint_every": "5"}.get(key, '"..."')
+                raise E2RError(f"config file {p}: {key} must be {want}, got {_shown(doc[key])}; write e.g. "
+                               f"{key} = {example}")
     return doc
 
 
@@ -176,26 +193,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
         stamp = _time.strftime("%Y%m%d-%H%M%S")
         out = Path(args.out) if args.out else Path("runs") / f"{stamp}_{cfg.algo}_{cfg.robot}_{cfg.object}_s{cfg.seed}"
         resume = False
-    _add_file_log(out)
     try:
         summary = run(cfg, out, resume=resume, force=args.force, progress=not args.no_progress,
                       executor=args.executor, workers=_workers(args), scheduler=args.scheduler,
-                      chunk_size=args.chunk_size)
+                      chunk_size=args.chunk_size, log_file=True, dashboard=args.dashboard)
     except KeyboardInterrupt as exc:
-        print(f"e2r: {exc or 'interrupted'}", file=sys.stderr)
+        print(f"e2r: {str(exc) or 'interrupted'}", file=sys.stderr)
         return 130
     print(json.dumps({"out": str(out), **{k: summary[k] for k in ("rollouts", "successes", "first_success_rollout", "wall_s")}}))
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from e2r.campaign import Campaign, load_campaign, run_campaign
+    from e2r.campaign import Campaign, load_campaign, run_campaign, validate
 
     if args.assets is not None:  # every run builds its task from $E2R_ASSETS
         from e2r.specs import ASSETS_ENV, asset_folders
 
         os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
     out = Path(args.out)
+    failures: list[dict] = []
     if args.report_only:
         c = load_campaign(out)
     else:
@@ -214,22 +231,26 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         c = Campaign(robots=args.robots, objects=args.objects, algos=args.algos, seeds=list(range(args.seeds)),
                      budget=args.budget, params=params, run_args=run_args)
         _check_names(c.robots, c.objects)
+        validate(c)
         try:
             counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress)
         except KeyboardInterrupt:
             print(f"e2r: interrupted; finished runs are kept and the others checkpointed: run the same command "
                   f"again to resume the campaign in {out}", file=sys.stderr)
             return 130
+        failures = counts.pop("failures")
         print(json.dumps({"out": str(out), **counts}), flush=True)
-        if counts["failed"]:
-            print(f"e2r: {counts['failed']} run(s) failed (see their stderr.log); run the same command again to resume "
-                  "them", file=sys.stderr)
+        for f in failures:
+            print(f"e2r: run {f['run']} failed: {f['reason']} (see {f['dir']}/stderr.log)", file=sys.stderr)
+        if failures:
+            print(f"e2r: error: {len(failures)} of {len(c.cells())} run(s) failed; fix the cause, then run the same "
+                  "command again: it retries them and keeps the finished runs", file=sys.stderr)
     if not args.no_report:
         from e2r.report import write_report
 
         files = write_report(out, c)
         print(json.dumps({"report": [str(f) for f in files]}))
-    return 0
+    return 1 if not args.report_only and failures else 0
 
 
 def _set_assets(args: argparse.Namespace) -> None:
@@ -286,16 +307,6 @@ def _workers(args: argparse.Namespace) -> int:
     return 1 if args.executor == "serial" else default_workers()
 
 
-def _add_file_log(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(out / "run.log")
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    logging.getLogger().addHandler(handler)
-    logging.getLogger("e2r").setLevel(min(logging.getLogger("e2r").getEffectiveLevel(), logging.INFO))
-
-
 def _executor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", choices=["serial", "process", "dask"], default=None,
                    help="where rollouts run (default: process pool when --workers > 1, dask with --scheduler)")
@@ -304,11 +315,20 @@ def _executor_args(p: argparse.ArgumentParser) -> None:
                    help="join this Dask scheduler (e.g. one started by dask-jobqueue) instead of a local cluster")
     p.add_argument("--chunk-size", dest="chunk_size", type=int, default=None,
                    help="genomes per work message (default: about 4 chunks per worker per batch)")
+    p.add_argument("--dashboard", default=None, metavar="ADDRESS",
+                   help="start the Dask dashboard of a self-started cluster at ADDRESS (e.g. :8787; default: none)")
+
+
+def _version() -> str:
+    from e2r import __version__
+
+    return __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet (E2R).")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     assets_help = "asset folder(s) with model files and packs, ':'-separated (default: $E2R_ASSETS)"
     for name, func in (("robots", _cmd_robots), ("objects", _cmd_objects)):
@@ -434,9 +454,13 @@ def main(argv: list[str] | None = None) -> int:
     except E2RError as exc:
         print(f"e2r: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("e2r: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"e2r: {str(exc) or 'interrupted'}", file=sys.stderr)
         return 130
+    except OSError as exc:  # a file e2r could not read or write: one line, not a traceback
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"e2r: error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -132,8 +132,15 @@ class SerialExecutor(_Executor):
         self.task = task
         self.stats = {"crashes": 0, "invalid_after_crash": 0}
 
-    def evaluate(self, genomes: np.ndarray) -> Outcomes:
-        return self.task.evaluate(genomes)
+    def evaluate(self, genomes: np.ndarray, on_rollout=None) -> Outcomes:
+        """Outcomes of ``genomes`` (n, d); ``on_rollout(i)`` is called as each row is filled in."""
+        if on_rollout is None:
+            return self.task.evaluate(genomes)
+        g, out, _ = _batch(self.task, genomes, None, 1)
+        for i in range(len(g)):
+            _put_row(out, i, self.task.evaluate(g[i : i + 1]))
+            on_rollout(i)
+        return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -204,7 +211,8 @@ class ProcessExecutor(_Executor):
         self._next_id += 1
         return _Worker(self._ctx, self.task, self._next_id)
 
-    def evaluate(self, genomes: np.ndarray) -> Outcomes:
+    def evaluate(self, genomes: np.ndarray, on_rollout=None) -> Outcomes:
+        """Outcomes of ``genomes`` (n, d); ``on_rollout(i)`` is called as each row streams back."""
         g, out, chunks = _batch(self.task, genomes, self.chunk_size, self.workers)
         if not chunks:
             return out
@@ -250,6 +258,8 @@ class ProcessExecutor(_Executor):
                                 _put_row(out, i, one)
                                 w.chunk.remove(i)
                                 remaining -= 1
+                                if on_rollout is not None:
+                                    on_rollout(i)
                             elif kind == "error":
                                 if error is None:
                                     error = (i, one)
@@ -361,7 +371,8 @@ class DaskExecutor(_Executor):
 
     name = "dask"
 
-    def __init__(self, task, workers: int = 2, scheduler: str | None = None, chunk_size: int | None = None) -> None:
+    def __init__(self, task, workers: int = 2, scheduler: str | None = None, chunk_size: int | None = None,
+                 dashboard: str | None = None) -> None:
         try:
             import dask
             from dask.distributed import Client, LocalCluster
@@ -380,13 +391,14 @@ class DaskExecutor(_Executor):
                 raise E2RError(f"--workers must be >= 1, got {workers}")
             with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.daemon": False}):
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                             dashboard_address=None, silence_logs=logging.ERROR)
+                                             dashboard_address=dashboard, silence_logs=logging.ERROR)
             self.client = Client(self._cluster)
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})) or workers)
         self._task = task  # sent with every chunk (a few kB of specs): scattered data would die with its workers
         self.stats = {"crashes": 0, "invalid_after_crash": 0}
 
-    def evaluate(self, genomes: np.ndarray) -> Outcomes:
+    def evaluate(self, genomes: np.ndarray, on_rollout=None) -> Outcomes:
+        """Outcomes of ``genomes`` (n, d); ``on_rollout(i)`` is called for each row of a chunk as it comes back."""
         from dask.distributed import KilledWorker, as_completed
 
         try:
@@ -414,6 +426,8 @@ class DaskExecutor(_Executor):
                 raise
             for j, i in enumerate(c):
                 _put_row(out, int(i), part, j)
+                if on_rollout is not None:
+                    on_rollout(int(i))
         # Re-run the lost genomes one at a time, alone on the cluster, so that an innocent genome
         # cannot be taken down by another; a genome that still kills (twice: allowed-failures 1) is invalid.
         for i in sorted(lost):
@@ -422,6 +436,8 @@ class DaskExecutor(_Executor):
                 try:
                     part = self.client.submit(_dask_evaluate, self._task, g[[i]], pure=False).result()
                     _put_row(out, i, _dask_part(part, [i]))
+                    if on_rollout is not None:
+                        on_rollout(i)
                     break
                 except KilledWorker:
                     log.warning("genome %d keeps killing Dask workers: marked invalid", i)
@@ -441,9 +457,10 @@ class DaskExecutor(_Executor):
 
 
 def make_executor(task, executor: str | None = None, workers: int = 1, scheduler: str | None = None,
-                  chunk_size: int | None = None):
+                  chunk_size: int | None = None, dashboard: str | None = None):
     """The executor named ``executor`` (None: "process" when ``workers`` > 1 else "serial";
-    "dask" when a ``scheduler`` address is given)."""
+    "dask" when a ``scheduler`` address is given). ``dashboard``: address of the Dask dashboard of a
+    self-started cluster (e.g. ":8787"; default: no dashboard)."""
     if executor is None:
         executor = "dask" if scheduler else ("process" if workers > 1 else "serial")
     if executor == "serial":
@@ -451,7 +468,7 @@ def make_executor(task, executor: str | None = None, workers: int = 1, scheduler
     if executor == "process":
         return ProcessExecutor(task, workers=workers, chunk_size=chunk_size)
     if executor == "dask":
-        return DaskExecutor(task, workers=workers, scheduler=scheduler, chunk_size=chunk_size)
+        return DaskExecutor(task, workers=workers, scheduler=scheduler, chunk_size=chunk_size, dashboard=dashboard)
     raise E2RError(f"unknown executor {executor!r}; choose from {', '.join(EXECUTORS)}")
 
 

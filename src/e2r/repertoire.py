@@ -26,13 +26,15 @@ from __future__ import annotations
 
 import json
 import logging
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from e2r.errors import E2RError
-from e2r.storage import write_json
+from e2r.storage import atomic_path, npz_problem, write_json
 
 log = logging.getLogger(__name__)
 
@@ -55,10 +57,8 @@ def save_repertoire(out_dir: str | Path, successes, meta: dict) -> None:
     flat, offsets = successes.paths()
     arrays["ee_path"] = np.asarray(flat, np.float32).reshape(-1, 3)
     arrays["ee_path_offsets"] = np.asarray(offsets, np.int64)
-    tmp = out / "repertoire.npz.tmp"
-    with open(tmp, "wb") as fh:
+    with atomic_path(out / "repertoire.npz") as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
-    tmp.replace(out / "repertoire.npz")
     write_json(out / "repertoire.json", {"format": FORMAT, "n": n, "fields": sorted(arrays), **meta})
 
 
@@ -119,14 +119,22 @@ def load_repertoire(run_dir: str | Path) -> Repertoire:
     d = Path(run_dir)
     try:
         meta = json.loads((d / "repertoire.json").read_text())
-        with np.load(d / "repertoire.npz", allow_pickle=False) as npz:
+    except FileNotFoundError as exc:
+        raise E2RError(f"no repertoire in {d} ({exc.filename} is missing)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise E2RError(f"{d / 'repertoire.json'} is corrupt ({type(exc).__name__}); rerun the run with --force") from None
+    npz_path = d / "repertoire.npz"
+    try:
+        with np.load(npz_path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
     except FileNotFoundError as exc:
         raise E2RError(f"no repertoire in {d} ({exc.filename} is missing)") from None
-    except (ValueError, OSError, json.JSONDecodeError) as exc:
-        raise E2RError(f"the repertoire in {d} is corrupt ({exc})") from None
-    if meta.get("format") != FORMAT:
-        raise E2RError(f"{d}/repertoire.json has format {meta.get('format')!r}, expected {FORMAT!r}")
+    except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        raise E2RError(f"{npz_path} is {npz_problem(npz_path, exc)}; resume the run (e2r run --resume {d}) to "
+                       "write it again from its checkpoint") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        got = meta.get("format") if isinstance(meta, dict) else None
+        raise E2RError(f"{d}/repertoire.json has format {got!r}, expected {FORMAT!r}")
     from e2r.robustness import load_robustness
 
     try:

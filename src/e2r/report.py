@@ -43,7 +43,7 @@ import numpy as np
 
 from e2r import metrics
 from e2r.assets import SURFACE_SAMPLES
-from e2r.campaign import Campaign, load_campaign, run_dir
+from e2r.campaign import Campaign, load_campaign, read_failure, run_dir
 from e2r.errors import E2RError
 from e2r.storage import write_json
 
@@ -140,6 +140,10 @@ def _read_summary(d: Path, budget: int | None) -> tuple[dict | None, str | None]
     """``(summary, None)`` or ``(None, reason)``; ``budget`` None accepts an unfinished run."""
     if not d.is_dir():
         return None, "not run yet (no run directory)"
+    failure = read_failure(d)
+    if failure is not None:
+        return None, (f"failed (exit {failure.get('exit')}): {failure.get('reason')}; see stderr.log; fix the cause "
+                      "and run e2r compare again")
     try:
         s = json.loads((d / "summary.json").read_text())
     except FileNotFoundError:

@@ -18,6 +18,7 @@ Run directory layout (``DIR``):
 from __future__ import annotations
 
 import dataclasses
+import errno
 import hashlib
 import inspect
 import json
@@ -32,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from e2r.errors import E2RError
-from e2r.storage import CorruptFileError, load_tree, save_tree, write_json
+from e2r.storage import CorruptFileError, atomic_path, load_tree, save_tree, write_json
 
 log = logging.getLogger(__name__)
 
@@ -58,9 +59,22 @@ class RunConfig:
     :meth:`e2r.algorithms.base.Algorithm.set_initial_genomes`). Copied into the run directory."""
 
     def resolved(self) -> "RunConfig":
-        """A copy whose ``params`` hold every hyper-parameter of the algorithm (defaults filled in)."""
+        """A copy whose ``params`` hold every hyper-parameter of the algorithm (defaults filled in).
+
+        Checks names and types (a hyper-parameter takes the type of its default) and that the
+        budget holds the initial population (``budget >= mu``); raises E2RError naming the field."""
         from e2r.algorithms import ALGORITHMS
 
+        for name in ("robot", "object", "algo"):
+            if not isinstance(getattr(self, name), str):
+                raise E2RError(f"{name} must be a name (a string), got {_shown(getattr(self, name))}")
+        for name in ("budget", "seed", "checkpoint_every"):
+            if not _is_int(getattr(self, name)):
+                raise E2RError(f"{name} must be an integer, got {_shown(getattr(self, name))}")
+        if not isinstance(self.params, dict):
+            raise E2RError(f"params must be a table of hyper-parameters, got {_shown(self.params)}")
+        if self.init_genomes is not None and not isinstance(self.init_genomes, (str, os.PathLike)):
+            raise E2RError(f"init_genomes must be the path of a .npy file, got {_shown(self.init_genomes)}")
         if self.algo not in ALGORITHMS:
             raise E2RError(f"unknown algorithm {self.algo!r}; choose one of {', '.join(sorted(ALGORITHMS))}")
         known: dict[str, Any] = {}
@@ -72,9 +86,16 @@ class RunConfig:
         unknown = sorted(set(self.params) - set(known))
         if unknown:
             raise E2RError(f"unknown hyper-parameter(s) {unknown} for {self.algo}; valid: {', '.join(sorted(known))}")
-        if self.budget < 1:
-            raise E2RError(f"budget must be >= 1 rollout, got {self.budget}")
-        return dataclasses.replace(self, params={**known, **self.params})
+        for n, v in self.params.items():
+            _check_param(n, v, known[n])
+        if self.checkpoint_every < 1:
+            raise E2RError(f"checkpoint_every must be >= 1 generation, got {self.checkpoint_every}")
+        params = {**known, **self.params}
+        mu = int(params.get("mu", 1))
+        if self.budget < mu:
+            raise E2RError(f"budget {self.budget} is smaller than the initial population: a run needs at least "
+                           f"mu = {mu} rollouts; raise --budget to {mu} or more, or lower mu (--mu N, --set mu=N)")
+        return dataclasses.replace(self, params=params)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -88,6 +109,34 @@ class RunConfig:
         if d["init_genomes"] is None:  # runs without seeds keep the digest they had before the field existed
             d.pop("init_genomes")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _shown(v: Any) -> str:
+    """``v`` for an error message, with its type ("'100' (a string)")."""
+    kind = {str: "a string", bool: "a boolean", int: "an integer", float: "a number", list: "a list",
+            dict: "a table", type(None): "nothing"}.get(type(v), type(v).__name__)
+    return f"{v!r} ({kind})"
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _check_param(name: str, value: Any, default: Any) -> None:
+    """A hyper-parameter must have its default's type (an integer is accepted for a float)."""
+    if isinstance(default, bool):
+        ok, want = isinstance(value, (bool, np.bool_)), "true or false"
+    elif isinstance(default, int):
+        ok, want = _is_int(value), "an integer"
+    elif isinstance(default, float):
+        ok, want = _is_int(value) or isinstance(value, (float, np.floating)), "a number"
+    elif isinstance(default, str):
+        ok, want = isinstance(value, str), "a string"
+    else:
+        return
+    if not ok:
+        example = f"{name}={json.dumps(default)}"
+        raise E2RError(f"hyper-parameter {name} must be {want}, got {_shown(value)}; e.g. --set {example}")
 
 
 def make_algorithm(cfg: RunConfig, genome_dim: int):
@@ -110,8 +159,16 @@ def load_init_genomes(path: str | os.PathLike, genome_dim: int) -> np.ndarray:
         g = np.load(p, allow_pickle=False)
     except FileNotFoundError:
         raise E2RError(f"initial genomes file not found: {p}") from None
-    except (ValueError, OSError) as exc:
-        raise E2RError(f"initial genomes {p} is not a .npy array ({exc}); save them with numpy.save") from None
+    except (ValueError, OSError, EOFError):
+        from e2r.storage import npy_problem
+
+        raise E2RError(f"initial genomes {p} cannot be read: it is {npy_problem(p)}; save a (k, {genome_dim}) float "
+                       "array with numpy.save") from None
+    if not isinstance(g, np.ndarray) or g.dtype == bool or not (np.issubdtype(g.dtype, np.integer)
+                                                                or np.issubdtype(g.dtype, np.floating)):
+        kind = getattr(g, "dtype", type(g).__name__)
+        raise E2RError(f"initial genomes {p} holds {kind} values, not numbers; save a (k, {genome_dim}) float array "
+                       "with numpy.save")
     if g.ndim == 1 and g.shape[0] == genome_dim:
         g = g[None]
     if g.ndim != 2 or g.shape[1] != genome_dim or len(g) == 0:
@@ -135,10 +192,12 @@ def _versions() -> dict[str, str]:
 
 
 class _Signals:
-    """Turns SIGINT/SIGTERM into a flag checked between generations."""
+    """Turns SIGINT/SIGTERM into a flag checked between generations; a second one stops at once
+    with ``KeyboardInterrupt(second)`` (a sentence for the user)."""
 
-    def __init__(self) -> None:
+    def __init__(self, second: str = "interrupted twice: stopped at once") -> None:
         self.caught: int | None = None
+        self.second = second
         self._old: dict = {}
 
     def __enter__(self) -> "_Signals":
@@ -151,9 +210,9 @@ class _Signals:
 
     def _handle(self, signum, frame) -> None:
         if self.caught is not None:  # second signal: stop now
-            raise KeyboardInterrupt
+            raise KeyboardInterrupt(self.second)
         self.caught = signum
-        log.warning("signal %d: finishing this generation, checkpointing and stopping", signum)
+        log.warning("signal %d: finishing this generation, checkpointing and stopping (again to stop at once)", signum)
 
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
@@ -204,23 +263,56 @@ def coverage_tracker(task):
     return CoverageTracker(lo, hi, surface_points=surface)
 
 
-def prepare_dir(out: Path, resume: bool, force: bool) -> None:
-    """Refuse to clobber: a DIR holding a run (any run file but the log) needs ``resume`` or ``force``.
-    ``force`` deletes only e2r's own files."""
+OWN_FILES = (*RUN_FILES, "stderr.log", "failed.json")
+"""Files e2r writes into a run directory (``stderr.log``, ``failed.json``: by ``e2r compare``)."""
+
+
+def check_dir(out: Path, resume: bool, force: bool) -> None:
+    """Refuse to clobber, touching nothing: a DIR holding a run (any run file but the logs) needs
+    ``resume`` or ``force``; a non-empty DIR that is not a run needs ``force``."""
     if out.exists() and not out.is_dir():
-        raise E2RError(f"{out} exists and is not a directory")
+        raise E2RError(f"--out {out} exists and is not a directory; choose another --out")
     holds_run = out.is_dir() and any((out / name).exists() for name in RUN_FILES if name != "run.log")
-    if holds_run and not resume:
-        if not force:
-            raise E2RError(f"{out} already holds a run; use --resume {out} to continue it or --force to overwrite it")
-        for name in RUN_FILES:
-            if name != "run.log":
-                (out / name).unlink(missing_ok=True)
-        for p in out.glob("*.tmp"):
-            p.unlink()
-    if resume and not holds_run:
-        raise E2RError(f"nothing to resume in {out} (no run there)")
-    out.mkdir(parents=True, exist_ok=True)
+    if resume:
+        if not holds_run:
+            raise E2RError(f"nothing to resume in {out} (no run there)")
+        return
+    if holds_run and not force:
+        raise E2RError(f"{out} already holds a run; use --resume {out} to continue it or --force to overwrite it")
+    if out.is_dir() and not force:
+        try:
+            foreign = sorted(p.name for p in out.iterdir() if p.name not in OWN_FILES and not p.name.endswith(".tmp"))
+        except OSError as exc:
+            raise E2RError(f"cannot read --out {out} ({exc.strerror}); choose another --out") from None
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+            raise E2RError(f"--out {out} is a non-empty folder that is not an e2r run (it holds {shown}); choose a new "
+                           "or empty folder, or add --force to write the run into it (other files are kept)")
+
+
+def prepare_dir(out: Path, resume: bool, force: bool) -> None:
+    """:func:`check_dir`, then create ``out`` (``force`` deletes e2r's own run files only).
+    An OS error (read-only, no permission, cannot be created) is an E2RError naming ``out``."""
+    check_dir(out, resume, force)
+    existed = out.exists()
+    try:
+        if force and not resume and out.is_dir():
+            for name in RUN_FILES:
+                if name != "run.log":
+                    (out / name).unlink(missing_ok=True)
+            for p in out.glob("*.tmp"):
+                p.unlink()
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".e2r-write-test.tmp"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        if not existed:
+            try:
+                out.rmdir()
+            except OSError:
+                pass
+        raise E2RError(f"cannot write the run directory {out} ({exc.strerror or exc}); choose another --out") from None
 
 
 def load_run_config(out: Path) -> RunConfig:
@@ -235,29 +327,33 @@ def load_run_config(out: Path) -> RunConfig:
 
 def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, force: bool = False,
         progress: bool = True, evaluate=None, stop_after: int | None = None, executor: str | None = None,
-        workers: int = 1, scheduler: str | None = None, chunk_size: int | None = None) -> dict:
+        workers: int = 1, scheduler: str | None = None, chunk_size: int | None = None, log_file: bool = False,
+        dashboard: str | None = None) -> dict:
     """Run ``cfg`` into ``out_dir`` and return the summary.
 
     Rollouts run on ``executor`` ("serial", "process" or "dask"; default "process" when
     ``workers`` > 1, "dask" with a ``scheduler`` address, else "serial"; see
     :mod:`e2r.executors`): the results do not depend on it. ``evaluate`` (genomes -> Outcomes)
     replaces the executor (tests); ``stop_after`` stops (with a checkpoint) after that many
-    generations of this call, as a signal would.
+    generations of this call, as a signal would. ``log_file``: log to ``out_dir/run.log`` (one
+    line per generation and a closing line). ``dashboard``: address of the Dask dashboard
+    (self-started cluster only; default none).
+
+    The configuration, the task and the checkpoint are checked before anything is written: a
+    refused run leaves ``out_dir`` as it was.
     """
     from e2r.task import make_task
 
     out = Path(out_dir)
-    prepare_dir(out, resume, force)
+    check_dir(out, resume, force)
     cfg = cfg.resolved()
     task = make_task(cfg.robot, cfg.object)
     algo = make_algorithm(cfg, task.genome_dim)
-    if cfg.budget < algo.next_batch_size:
-        raise E2RError(f"budget {cfg.budget} is smaller than the initial population ({algo.next_batch_size} rollouts); "
-                       "raise --budget or lower --mu")
     first_success: int | None = None
     wall_before = 0.0
     ckpt = out / "checkpoint.npz"
-    if resume and ckpt.exists():
+    resumed = resume and ckpt.exists()
+    if resumed:
         try:
             state, meta = load_tree(ckpt)
         except CorruptFileError as exc:
@@ -271,37 +367,116 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
             raise E2RError(f"{ckpt} does not match this algorithm ({exc}); the checkpoint was left untouched") from None
         first_success = meta.get("first_success_rollout")
         wall_before = float(meta.get("wall_s", 0.0))
-        _truncate_metrics(out / "metrics.jsonl", algo.n_evaluated)
-        log.info("resumed %s at generation %d (%d rollouts)", out, algo.generation, algo.n_evaluated)
-    elif resume:
-        _truncate_metrics(out / "metrics.jsonl", -1)
-    init_doc = {}
-    if cfg.init_genomes is not None:
+    seeds = None
+    if cfg.init_genomes is not None:  # read and checked before anything is written
         copy = out / INIT_GENOMES_FILE
         seeds = load_init_genomes(copy if resume and copy.exists() else cfg.init_genomes, task.genome_dim)
-        if not copy.exists():
-            np.save(copy, seeds)
-        if algo.n_evaluated == 0 and algo.pending_genomes is None:  # generation 0 not asked yet
-            algo.set_initial_genomes(seeds)
-        init_doc = {"init_genomes": {"file": INIT_GENOMES_FILE, "rows": len(seeds), "used": min(len(seeds), algo.mu),
-                                     "sha256": hashlib.sha256(seeds.tobytes()).hexdigest()}}
-    write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe(), **init_doc})
+    prepare_dir(out, resume, force)
+    handler = _file_log(out) if log_file else None
     pool = None
-    if evaluate is None:
-        from e2r.executors import make_executor
-
-        pool = make_executor(task, executor, workers, scheduler, chunk_size)
-        evaluate = pool.evaluate
-        log.info("executor %s with %d worker(s)", pool.name, pool.workers)
     try:
-        return _loop(cfg, out, task, algo, evaluate, ckpt, first_success, wall_before, progress, stop_after, pool)
+        with _io_errors(out, algo if resumed else None):
+            if resumed:
+                _truncate_metrics(out / "metrics.jsonl", algo.n_evaluated)
+                log.info("resumed %s at generation %d (%d rollouts)", out, algo.generation, algo.n_evaluated)
+            elif resume:
+                _truncate_metrics(out / "metrics.jsonl", -1)
+            init_doc = {}
+            if seeds is not None:
+                copy = out / INIT_GENOMES_FILE
+                if not copy.exists():
+                    with atomic_path(copy) as tmp, open(tmp, "wb") as fh:
+                        np.save(fh, seeds)
+                if algo.n_evaluated == 0 and algo.pending_genomes is None:  # generation 0 not asked yet
+                    algo.set_initial_genomes(seeds)
+                init_doc = {"init_genomes": {"file": INIT_GENOMES_FILE, "rows": len(seeds),
+                                             "used": min(len(seeds), algo.mu),
+                                             "sha256": hashlib.sha256(seeds.tobytes()).hexdigest()}}
+            write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe(),
+                                             **init_doc})
+        on_rollout = None
+        if evaluate is None:
+            from e2r.executors import make_executor
+
+            kw = {} if dashboard is None else {"dashboard": dashboard}
+            pool = make_executor(task, executor, workers, scheduler, chunk_size, **kw)
+            evaluate = pool.evaluate
+            on_rollout = True
+            log.info("executor %s with %d worker(s)", pool.name, pool.workers)
+        summary = _loop(cfg, out, task, algo, evaluate, ckpt, first_success, wall_before, progress, stop_after, pool,
+                        streams=on_rollout is not None, resumed=resumed)
+        fs = summary["first_success_rollout"]
+        log.info("finished: %d rollouts, %d successes, first success at rollout %s (0-based), %.1f s",
+                 summary["rollouts"], summary["successes"], "none" if fs is None else fs, summary["wall_s"])
+        return summary
+    except KeyboardInterrupt as exc:
+        _closing(handler, logging.WARNING, f"stopped: {str(exc) or 'interrupted'}")
+        raise
+    except E2RError as exc:
+        _closing(handler, logging.ERROR, f"failed: {exc}")
+        raise
+    except Exception as exc:
+        _closing(handler, logging.ERROR, f"failed: {type(exc).__name__}: {exc}")
+        raise
     finally:
         if pool is not None:
             pool.close()
+        if handler is not None:
+            logging.getLogger().removeHandler(handler)
+            handler.close()
+
+
+def _closing(handler: logging.Handler | None, level: int, msg: str) -> None:
+    """The closing line of run.log for a failed or stopped run (run.log only: the console gets the error once)."""
+    if handler is not None:
+        handler.handle(log.makeRecord(log.name, level, __file__, 0, msg, (), None))
+
+
+class _RunLogFilter(logging.Filter):
+    """run.log keeps e2r's INFO and everybody else's WARNING and above (no Dask chatter)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= (logging.INFO if record.name.startswith("e2r") else logging.WARNING)
+
+
+def _file_log(out: Path) -> logging.Handler:
+    handler = logging.FileHandler(out / "run.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    handler.addFilter(_RunLogFilter())
+    logging.getLogger().addHandler(handler)
+    e2r_log = logging.getLogger("e2r")
+    if e2r_log.getEffectiveLevel() > logging.INFO:
+        e2r_log.setLevel(logging.INFO)
+    return handler
+
+
+class _io_errors:
+    """Turn an OSError while writing ``out`` into one E2RError line that says what is safe: the
+    last checkpoint on disk (``last``: (generation, rollouts) or None) stays intact."""
+
+    def __init__(self, out: Path, algo=None) -> None:
+        self.out = out
+        self.last: tuple[int, int] | None = None if algo is None else (algo.generation, algo.n_evaluated)
+
+    def __enter__(self) -> "_io_errors":
+        return self
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        if exc is None or not isinstance(exc, OSError):
+            return False
+        where = exc.filename or self.out
+        reason = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is exceeded",
+                  errno.EROFS: "the file system is read-only"}.get(exc.errno, exc.strerror or str(exc))
+        if self.last is None:
+            kept = "no checkpoint had been written yet; free space and start again"
+        else:
+            kept = (f"the previous checkpoint {self.out / 'checkpoint.npz'} (generation {self.last[0]}, {self.last[1]} "
+                    f"rollouts) is intact: free space and resume with e2r run --resume {self.out}")
+        raise E2RError(f"cannot write {where}: {reason}; {kept}") from None
 
 
 def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_success, wall_before: float,
-          progress: bool, stop_after: int | None, pool) -> dict:
+          progress: bool, stop_after: int | None, pool, streams: bool = False, resumed: bool = False) -> dict:
     """The generation loop of :func:`run`: ask, evaluate, tell, log, checkpoint; then the outputs."""
     from e2r.repertoire import save_repertoire
 
@@ -309,20 +484,29 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
     if len(algo.successes):
         flat, offsets = algo.successes.paths()
         coverage.add(flat, algo.successes.descriptor_outcomes.contact_point, offsets=offsets)
+    io = _io_errors(out, algo if resumed else None)
 
     def checkpoint(wall: float) -> None:
         save_tree(ckpt, algo.state_dict(), meta={"config_digest": cfg.digest(), "first_success_rollout": first_success,
                                                  "wall_s": wall, "generation": algo.generation,
                                                  "rollouts": algo.n_evaluated})
+        io.last = (algo.generation, algo.n_evaluated)
 
     bar = _progress(cfg.budget, algo.n_evaluated, len(algo.successes)) if progress else None
+    kw = {}
+    if streams and bar is not None:
+        kw["on_rollout"] = lambda _i: bar.update(1)
     t_start = time.perf_counter()
     gens_here = 0
     stopped = None
-    with _Signals() as sig, open(out / "metrics.jsonl", "a") as metrics:
+    second = (f"interrupted twice: stopped at once, this generation is lost; resume from the last checkpoint with "
+              f"e2r run --resume {out}")
+    with io, _Signals(second) as sig, open(out / "metrics.jsonl", "a") as metrics:
         while algo.n_evaluated + algo.next_batch_size <= cfg.budget:
             genomes = algo.ask()
-            outcomes = evaluate(genomes)
+            t_gen = time.perf_counter()
+            outcomes = evaluate(genomes, **kw)
+            t_eval = time.perf_counter() - t_gen
             info = algo.tell(genomes, outcomes)
             if first_success is None and len(algo.successes):
                 first_success = int(algo.successes.rollout_index.min())
@@ -335,9 +519,14 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
                           grasp_coverage_fraction=coverage.gc_fraction)
             metrics.write(json.dumps(record) + "\n")
             metrics.flush()
+            log.info("generation %d: %d rollouts, %d successes (first at rollout %s), AC %.4f, GC %d, %.1f rollouts/s",
+                     record["generation"], record["rollouts"], record["successes"],
+                     "none" if first_success is None else first_success, record["approach_coverage"],
+                     record["grasp_coverage"], len(genomes) / max(t_eval, 1e-9))
             gens_here += 1
             if bar is not None:
-                bar.update(len(genomes))
+                if not kw:
+                    bar.update(len(genomes))
                 bar.set_postfix(successes=len(algo.successes), gen=algo.generation)
             if sig.caught is not None or (stop_after is not None and gens_here >= stop_after):
                 stopped = "signal" if sig.caught is not None else "stop_after"
@@ -347,28 +536,30 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
     wall = wall_before + time.perf_counter() - t_start
     if bar is not None:
         bar.close()
-    checkpoint(wall)
-    save_repertoire(out, algo.successes, meta={"robot": cfg.robot, "object": cfg.object, "algo": cfg.algo,
-                                               "seed": cfg.seed, "genome_dim": task.genome_dim,
-                                               "episode_steps": task.episode_steps})
-    summary = {
-        "robot": cfg.robot,
-        "object": cfg.object,
-        "algo": cfg.algo,
-        "seed": cfg.seed,
-        "budget": cfg.budget,
-        "rollouts": int(algo.n_evaluated),
-        "generations": int(algo.generation),
-        "successes": int(len(algo.successes)),
-        "first_success_rollout": first_success,
-        "wall_s": round(wall, 3),
-        "finished": stopped is None,
-        "executor": None if pool is None else {"name": pool.name, "workers": pool.workers, **pool.stats},
-        "versions": _versions(),
-    }
-    write_json(out / "summary.json", summary)
+    with io:
+        checkpoint(wall)
+        save_repertoire(out, algo.successes, meta={"robot": cfg.robot, "object": cfg.object, "algo": cfg.algo,
+                                                   "seed": cfg.seed, "genome_dim": task.genome_dim,
+                                                   "episode_steps": task.episode_steps})
+        summary = {
+            "robot": cfg.robot,
+            "object": cfg.object,
+            "algo": cfg.algo,
+            "seed": cfg.seed,
+            "budget": cfg.budget,
+            "rollouts": int(algo.n_evaluated),
+            "generations": int(algo.generation),
+            "successes": int(len(algo.successes)),
+            "first_success_rollout": first_success,
+            "wall_s": round(wall, 3),
+            "finished": stopped is None,
+            "executor": None if pool is None else {"name": pool.name, "workers": pool.workers, **pool.stats},
+            "versions": _versions(),
+        }
+        write_json(out / "summary.json", summary)
     if stopped == "signal":
-        raise KeyboardInterrupt(f"stopped by signal; resume with: e2r run --resume {out}")
+        raise KeyboardInterrupt(f"stopped by signal after a checkpoint at generation {algo.generation} "
+                                f"({algo.n_evaluated} rollouts); resume with: e2r run --resume {out}")
     return summary
 
 
@@ -383,9 +574,8 @@ def _truncate_metrics(path: Path, rollouts: int) -> None:
                 keep.append(line)
         except (json.JSONDecodeError, KeyError, TypeError):
             break  # a torn last line from a kill
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("".join(line + "\n" for line in keep))
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text("".join(line + "\n" for line in keep))
 
 
 def _progress(total: int, done: int, successes: int):

@@ -12,6 +12,9 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+import zlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -54,18 +57,35 @@ def _join(tree: Any, arrays) -> Any:
     return tree
 
 
-def save_tree(path: str | os.PathLike, tree: dict, meta: dict | None = None) -> None:
-    """Write ``tree`` (and JSON ``meta``) to ``path`` atomically: a temporary file, fsync, rename."""
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield ``path.tmp`` to write; on success it replaces ``path`` (one rename), on any error it
+    is removed and ``path`` is left as it was."""
     path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:  # pragma: no cover - e.g. the file system went read-only
+            pass
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(path)  # name the file being written (numpy's writers do not)
+        raise
+
+
+def save_tree(path: str | os.PathLike, tree: dict, meta: dict | None = None) -> None:
+    """Write ``tree`` (and JSON ``meta``) to ``path`` atomically: a temporary file, fsync, rename
+    (a failed write, e.g. a full disk, leaves the previous file intact and no temporary file)."""
     arrays: dict[str, np.ndarray] = {}
     doc = {"format_version": FORMAT_VERSION, "meta": meta or {}, "tree": _split(tree, arrays, "")}
     payload = np.frombuffer(json.dumps(doc).encode(), dtype=np.uint8)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **{_JSON_KEY: payload}, **arrays)
         fh.flush()
         os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def load_tree(path: str | os.PathLike) -> tuple[dict, dict]:
@@ -82,13 +102,48 @@ def load_tree(path: str | os.PathLike) -> tuple[dict, dict]:
         raise
     except FileNotFoundError:
         raise CorruptFileError(f"{path} does not exist") from None
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CorruptFileError(f"{path} is corrupt or not an e2r file ({type(exc).__name__}: {exc})") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error, json.JSONDecodeError,
+            UnicodeDecodeError) as exc:
+        raise CorruptFileError(f"{path} is {npz_problem(path, exc)}") from None
+
+
+def npz_problem(path: Path, exc: BaseException) -> str:
+    """What is wrong with the ``.npz`` file ``path`` that raised ``exc`` on reading (a phrase
+    without numpy's advice, e.g. never "allow_pickle=True")."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError as err:
+        return f"unreadable ({err.strerror or err})"
+    if head != b"PK\x03\x04":
+        return "not an .npz archive (not written by e2r, or overwritten)"
+    if isinstance(exc, (zipfile.BadZipFile, EOFError, zlib.error)):
+        return "truncated or damaged (an interrupted copy or a full disk?)"
+    if isinstance(exc, KeyError):
+        return "an .npz archive but not an e2r file (no e2r header)"
+    return f"corrupt ({type(exc).__name__})"
+
+
+def npy_problem(p: Path) -> str:
+    """Why ``np.load(p, allow_pickle=False)`` failed, as a phrase (never numpy's pickle advice)."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(6)
+            if head != b"\x93NUMPY":
+                return "an .npz archive, not a single .npy array" if head[:4] == b"PK\x03\x04" else "not a .npy file"
+            fh.seek(0)
+            version = np.lib.format.read_magic(fh)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            dtype = read(fh)[2]
+    except (OSError, ValueError, EOFError):
+        return "a truncated or damaged .npy file"
+    if dtype.hasobject:
+        return "an array of Python objects (pickled), which e2r never loads"
+    return "a truncated or damaged .npy file"
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
-    """Write JSON atomically (temporary file then rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path)
+    """Write JSON atomically (temporary file then rename; no temporary file left on failure)."""
+    text = json.dumps(obj, indent=2, sort_keys=False) + "\n"
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
