@@ -116,10 +116,26 @@ def test_plot_paths_panels_share_limits(tmp_path):
     fig = viz.plot_paths_panels(data, rng=0)
     panels = [a for a in fig.axes if a.name == "3d"]
     assert len(panels) == 3 and len(fig.axes) == 4  # + shared colour bar
-    assert [a.get_title() for a in panels] == ["E2R", "NSMBS", "NS"]
+    assert [a.get_title() for a in panels] == ["E2R: 250 paths", "NSMBS: 20 paths", "NS: 0 paths"]
     assert panels[0].get_xlim() == pytest.approx(panels[1].get_xlim())
     assert panels[0].get_zlim() == pytest.approx(panels[2].get_zlim())
     assert np.asarray(panels[0].collections[0].get_array()).size == 250 * 20
+    check_png(fig, tmp_path)
+
+
+def test_fig1_draws_table_and_object_and_counts_with_grammar(tmp_path):
+    obj = np.random.default_rng(0).normal(0.0, 0.03, (200, 3)) + [0.0, 0.0, 0.05]
+    scene = {"table": (-0.7, 0.7, -0.7, 0.7, 0.0), "object": obj}
+    data = {"e2r": helix_paths(1, seed=1), "ns": helix_paths(3, seed=2)}
+    fig = viz.plot_paths_panels(data, rng=0, scene=scene, totals={"e2r": 1, "ns": 7})
+    panels = [a for a in fig.axes if a.name == "3d"]
+    assert [a.get_title() for a in panels] == ["E2R: 1 path", "NS: 3 paths of 7"]
+    for ax in panels:
+        assert any(type(c).__name__ == "Poly3DCollection" for c in ax.collections)  # the table top
+        assert any(np.asarray(c.get_offsets()).shape == (200, 2) for c in ax.collections)  # the object
+        assert ax.get_zlim()[0] <= 0.0  # the table top is inside the box
+    assert [t.get_text() for t in panels[0].get_legend().get_texts()] == ["table top", "object"]
+    assert viz.count_text(1, "seed") == "1 seed" and viz.count_text(0, "path") == "0 paths"
     check_png(fig, tmp_path)
 
 

@@ -268,6 +268,13 @@ def check_model(path: Path) -> None:
     except OSError as exc:
         raise AssetError(f"cannot read model {path}: {exc}") from None
     if suffix == ".sdf":
+        for uri in tree.iter("uri"):  # mesh files; PyBullet reads "/meshes/x" relative to the SDF too
+            name = (uri.text or "").strip()
+            if not name or name.startswith(("model://", "package://", "http")):
+                continue
+            mesh = Path(name)
+            if not mesh.is_file() and not (path.parent / name.lstrip("/")).is_file():
+                raise AssetError(f"{path}: mesh {name!r} not found (relative to {path.parent})")
         return
     if tree.getroot().tag != "robot":
         raise AssetError(f"model {path} is not a URDF: its root element is <{tree.getroot().tag}>, not <robot>")
@@ -279,6 +286,28 @@ def check_model(path: Path) -> None:
             raise AssetError(f"{path}: mesh {name!r} uses package://, which PyBullet cannot resolve; "
                              "write the path relative to the URDF")
         _check_mesh((path.parent / name) if not Path(name).is_absolute() else Path(name), path)
+
+
+def spec_problems(spec: RobotSpec | ObjectSpec, folders: list[Path]) -> list[str]:
+    """What is wrong with the model files of ``spec`` (one phrase each; empty when every model
+    file is found, parses, and its meshes exist and are non-empty)."""
+    from e2r.specs import ASSETS, resolve_model
+
+    if spec.root == ASSETS and not folders:
+        return ["needs the asset folder (--assets DIR or $E2R_ASSETS)"]
+    problems = []
+    for model in spec_models(spec):
+        try:
+            path = resolve_model(spec.root, model, folders)
+        except AssetError:
+            base = folders[0] if spec.root == ASSETS else spec.root
+            problems.append(f"missing pybullet_data/{model}" if base == "pybullet_data" else f"missing {Path(base) / model}")
+            continue
+        try:
+            check_model(path)
+        except AssetError as exc:
+            problems.append(str(exc))
+    return problems
 
 
 def spec_models(spec: RobotSpec | ObjectSpec) -> list[str]:
@@ -302,6 +331,7 @@ __all__ = [
     "robot_from_toml",
     "robot_pack",
     "spec_models",
+    "spec_problems",
 ]
 
 

@@ -50,6 +50,43 @@ def _cmd_objects(args: argparse.Namespace) -> int:
     return _listing("object", args)
 
 
+def _cmd_assets_check(args: argparse.Namespace) -> int:
+    """One line per pack: kind, name, ``ok`` or what is wrong; exit 1 when any pack has a problem."""
+    from e2r.assets import pack_names
+    from e2r.registry import get_object, get_robot, model_status
+    from e2r.specs import asset_folders
+
+    folders = asset_folders(args.assets)
+    robots, objects = set(ROBOTS), set(OBJECTS)
+    for folder in folders:
+        r, o = pack_names(folder)
+        robots |= set(r)
+        objects |= set(o)
+    if args.packs:
+        entries = []
+        for name in args.packs:
+            kinds = [k for k, names in (("robot", robots), ("object", objects)) if name in names]
+            if not kinds:
+                raise E2RError(f"no robot or object pack named {name!r}; robots: {', '.join(sorted(robots))}; "
+                               f"objects: {', '.join(sorted(objects))} (packs in an asset folder: --assets DIR)")
+            entries += [(k, name) for k in kinds]
+    else:
+        entries = [("robot", n) for n in sorted(robots)] + [("object", n) for n in sorted(objects)]
+    bad = 0
+    for kind, name in entries:
+        try:
+            spec = (get_robot if kind == "robot" else get_object)(name, folders)
+            status = model_status(spec, folders)
+        except E2RError as exc:
+            status = str(exc)
+        bad += status != "ok"
+        print(f"{kind}\t{name}\t{status}", flush=True)
+    if bad:
+        print(f"e2r: error: {bad} of {len(entries)} pack(s) have a problem (listed above)", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _cmd_import_object(args: argparse.Namespace) -> int:
     from e2r.mesh_import import import_object
 
@@ -337,6 +374,13 @@ def build_parser() -> argparse.ArgumentParser:
         lp.set_defaults(func=func)
     asp = sub.add_parser("assets", help="make asset packs (see docs/assets.md)")
     asub = asp.add_subparsers(dest="assets_command", required=True)
+    chk = asub.add_parser("check", help="check robot and object packs: spec, model files, meshes",
+                          description="For each pack (default: every built-in and asset-folder pack): 'ok', or what "
+                                      "is wrong (a spec field, a model file that is missing or not valid XML, a "
+                                      "missing or empty mesh). Exit status 1 when any pack has a problem.")
+    chk.add_argument("packs", nargs="*", metavar="PACK", help="robot or object names (default: all)")
+    chk.add_argument("--assets", default=None, help="asset folder(s) with packs, ':'-separated (default: $E2R_ASSETS)")
+    chk.set_defaults(func=_cmd_assets_check)
     imp = asub.add_parser("import-object", help="turn an .obj/.stl mesh into an object pack",
                           description="Convex decomposition (V-HACD), inertia at uniform density, URDF re-origined "
                                       "on its resting face, object.toml; written to OUT/objects/NAME/.")

@@ -555,6 +555,31 @@ def read_metrics_jsonl(path: str | os.PathLike) -> list[dict]:
     return out
 
 
+def flatten_record(record: dict, prefix: str = "") -> dict:
+    """One metrics record with nested tables flattened into dotted keys
+    (``{"novelty": {"b1": {"mean": m}}}`` -> ``{"novelty.b1.mean": m}``)."""
+    flat: dict = {}
+    for k, v in record.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            flat.update(flatten_record(v, key + "."))
+        else:
+            flat[key] = v
+    return flat
+
+
+def load_metrics(path: str | os.PathLike):
+    """A run's ``metrics.jsonl`` (file or run directory) as a ``pandas.DataFrame``, one row per
+    generation, nested fields flattened (:func:`flatten_record`: ``eligible.b1``,
+    ``novelty.b1.mean``, ...); a field missing from a line is NaN. Needs the optional ``pandas``
+    (``pip install 'e2r[data]'``); without it use ``[flatten_record(r) for r in read_metrics_jsonl(p)]``."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise MetricsError("load_metrics needs pandas: pip install 'e2r[data]' (or pandas)") from None
+    return pd.DataFrame([flatten_record(r) for r in read_metrics_jsonl(path)])
+
+
 # ----------------------------------------------------------------------------------------------
 # statistics
 

@@ -157,18 +157,11 @@ def bind_assets(spec, folders: list[Path]):
 
 
 def model_status(spec: RobotSpec | ObjectSpec, assets: str | os.PathLike | list | None = None) -> str:
-    """"ok" when every model file of ``spec`` exists, else what is missing (one line)."""
+    """"ok" when every model file of ``spec`` is found, parses (well-formed URDF/SDF) and its meshes
+    exist and are non-empty; else what is wrong (one line)."""
     try:
         folders = asset_folders(assets)
     except AssetError as exc:
         return str(exc)
-    if spec.root == ASSETS and not folders:
-        return f"needs the asset folder (--assets DIR or {ASSETS_ENV})"
-    missing = []
-    for model in _packs.spec_models(spec):
-        try:
-            resolve_model(spec.root, model, folders)
-        except AssetError:
-            base = folders[0] if spec.root == ASSETS else spec.root
-            missing.append(f"pybullet_data/{model}" if base == "pybullet_data" else str(Path(base) / model))
-    return "ok" if not missing else "missing " + ", ".join(missing)
+    problems = _packs.spec_problems(spec, folders)
+    return "ok" if not problems else "; ".join(problems)

@@ -113,6 +113,33 @@ class Repertoire:
         off = self.arrays["ee_path_offsets"]
         return self.arrays["ee_path"][off[i] : off[i + 1]]
 
+    def to_dataframe(self):
+        """One row per success as a ``pandas.DataFrame`` (needs the optional ``pandas``: ``pip install
+        'e2r[data]'``). Columns: ``rollout_index``, ``generation``, ``t_touch``, ``t_close``, ``lift``
+        (m), ``table_contact``, ``path_len`` (points of the end-effector path), vectors split per
+        component (``b1_x``/``_y``/``_z``, ``b3_qx``/``_qy``/``_qz``/``_qw``, ``contact_point_x``..., in
+        m) and ``genome_0`` .. ``genome_{d-1}``. The paths stay in :meth:`path`."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise E2RError("Repertoire.to_dataframe needs pandas: pip install 'e2r[data]' (or pandas)") from None
+        a = self.arrays
+        n = len(self)
+        cols: dict[str, np.ndarray] = {}
+        for name in ("rollout_index", "generation", "t_touch", "t_close", "lift", "table_contact"):
+            cols[name] = np.asarray(a[name]).reshape(n)
+        cols["path_len"] = np.diff(np.asarray(a["ee_path_offsets"], np.int64))
+        for name in ("b1", "b2", "b4", "contact_point"):
+            for j, axis in enumerate("xyz"):
+                cols[f"{name}_{axis}"] = np.asarray(a[name]).reshape(n, 3)[:, j]
+        for name in ("b3", "b5"):
+            for j, axis in enumerate(("qx", "qy", "qz", "qw")):
+                cols[f"{name}_{axis}"] = np.asarray(a[name]).reshape(n, 4)[:, j]
+        genome = np.asarray(a["genome"]).reshape(n, -1)
+        for j in range(genome.shape[1]):
+            cols[f"genome_{j}"] = genome[:, j]
+        return pd.DataFrame(cols)
+
 
 def load_repertoire(run_dir: str | Path) -> Repertoire:
     """Read ``run_dir/repertoire.npz`` and ``repertoire.json`` (no pickle)."""

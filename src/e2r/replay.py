@@ -23,16 +23,21 @@ import numpy as np
 
 from e2r.errors import E2RError
 
-CAMERA_DISTANCE = 1.15
+CAMERA_DISTANCE = 1.0
 """m: camera distance from the point it looks at (see ``CAMERA_LIFT``)."""
-CAMERA_YAW = 90.0
-"""Degrees: camera yaw about the vertical axis (pybullet's convention; 90: a side view, the robot on the left)."""
-CAMERA_PITCH = -20.0
+CAMERA_YAW = 50.0
+"""Degrees: camera yaw about the vertical axis (pybullet's convention; 90 is a side view with the robot on
+the left; 50 looks at the object from the front-side, so that the gripper does not hide the lifted object)."""
+CAMERA_PITCH = -22.0
 """Degrees: camera pitch (negative looks down)."""
-CAMERA_LIFT = 0.3
-"""m: the camera looks at this height above the object's resting position (between object and gripper)."""
-CAMERA_FOV = 60.0
+CAMERA_LIFT = 0.15
+"""m: the camera looks at this height above the object's resting position (the object and its lift)."""
+CAMERA_FOV = 50.0
 """Degrees: vertical field of view."""
+DEFAULT_SIZE = (480, 382)
+"""GIF size in pixels (width, height)."""
+CAPTION_PX = 22
+"""Height of the caption band under each GIF frame (pixels)."""
 LAST_FRAME_MS = 1000
 """How long the GIF shows its last frame (ms)."""
 
@@ -85,8 +90,26 @@ class _Camera:
         return np.asarray(rgba, np.uint8).reshape(h, w, 4)[:, :, :3].copy()
 
 
-def _write_gif(path: Path, frames: list[np.ndarray], frame_ms: int) -> None:
+def _captioned(frame: np.ndarray, text: str) -> np.ndarray:
+    """``frame`` (h, w, 3) with a white band of :data:`CAPTION_PX` pixels and ``text`` under it."""
     Image = _pil()
+    from PIL import ImageDraw, ImageFont
+
+    h, w = frame.shape[:2]
+    img = Image.new("RGB", (w, h + CAPTION_PX), (255, 255, 255))
+    img.paste(Image.fromarray(frame), (0, 0))
+    try:
+        font = ImageFont.load_default(size=max(10, CAPTION_PX - 8))
+    except TypeError:  # Pillow < 10.1: a fixed-size bitmap font
+        font = ImageFont.load_default()
+    ImageDraw.Draw(img).text((6, h + 3), text, fill=(20, 20, 20), font=font)
+    return np.asarray(img)
+
+
+def _write_gif(path: Path, frames: list[np.ndarray], frame_ms: int, captions: list[str] | None = None) -> None:
+    Image = _pil()
+    if captions is not None:
+        frames = [_captioned(f, c) for f, c in zip(frames, captions)]
     images = [Image.fromarray(f).quantize(colors=128) for f in frames]
     durations = [frame_ms] * (len(images) - 1) + [max(frame_ms, LAST_FRAME_MS)]
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -101,11 +124,12 @@ def _has_display() -> bool:
 
 
 def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | None = None, gui: bool = False,
-           every: int = 8, size: tuple[int, int] = (320, 240), assets=None) -> dict:
+           every: int = 8, size: tuple[int, int] = DEFAULT_SIZE, assets=None) -> dict:
     """Re-evaluate success ``index`` of the run in ``run_dir``; optionally render it.
 
     ``gif``: write an animated GIF there (headless), one frame every ``every`` control steps, of
-    ``size`` (width, height) pixels. ``gui``: replay in a pybullet window in real time (needs a
+    ``size`` (width, height) pixels, whose bottom :data:`CAPTION_PX` rows are a caption (robot,
+    object, success, t_touch, time; left out below 66 pixels of height). ``gui``: replay in a pybullet window in real time (needs a
     display). ``assets``: asset folder(s), as for :func:`e2r.make_task`. Returns ``{"index",
     "success", "t_touch", "stored_t_touch", "reproduced", "gif", "frames"}``; ``reproduced`` is
     True when the replay still succeeds with the stored t_touch. Raises E2RError on a missing or
@@ -150,16 +174,21 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     else:
         world = task.world
     try:
-        out, frames = _replay_in(world, genome, gif is not None, gui, int(every), (width, height))
+        caption = height >= 3 * CAPTION_PX  # the caption band is part of the GIF's height
+        render_size = (width, height - CAPTION_PX) if caption else (width, height)
+        out, frames, steps = _replay_in(world, genome, gif is not None, gui, int(every), render_size)
     finally:
         if gui:
             world.close()
         task.close()
-    if gif is not None:
-        control_ms = 1000.0 * task.sim.time_step * task.robot.sim_steps_per_control
-        _write_gif(Path(gif), frames, max(20, int(round(every * control_ms))))
     t_touch, stored = int(out.t_touch[0]), int(stored_touch[index])
     success = bool(out.success[0])
+    if gif is not None:
+        control_ms = 1000.0 * task.sim.time_step * task.robot.sim_steps_per_control
+        head = (f"{robot} + {obj}, success {index}: {'grasped' if success else 'NOT grasped on replay'}, "
+                f"t_touch {t_touch}")
+        captions = [f"{head}   t = {t * control_ms / 1000:.2f} s" for t in steps] if caption else None
+        _write_gif(Path(gif), frames, max(20, int(round(every * control_ms))), captions)
     return {
         "index": index,
         "success": success,
@@ -172,8 +201,10 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
 
 
 def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, size: tuple[int, int]):
-    """Roll ``genome`` out in ``world``: the outcome, and the frames taken every ``every`` steps."""
+    """Roll ``genome`` out in ``world``: the outcome, the frames taken every ``every`` steps and
+    their control steps."""
     frames: list[np.ndarray] = []
+    steps: list[int] = []
     camera = _Camera(world, size) if render else None
     control_dt = world.sim.time_step * world.robot_spec.sim_steps_per_control
     last = [-1]
@@ -182,6 +213,7 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
         last[0] = t
         if t % every == 0:
             frames.append(camera.frame())
+            steps.append(t)
 
     if gui:
         from e2r._pybullet import pb
@@ -203,9 +235,10 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
     out = world.rollout_one(genome, on_step=on_step)
     if render and last[0] >= 0 and last[0] % every != 0:
         frames.append(camera.frame())  # the last step (the end of the hold, or of the episode)
+        steps.append(last[0])
     if gui:
         time.sleep(1.0)  # show the final pose before the window closes
-    return out, frames
+    return out, frames, steps
 
 
 # ------------------------------------------------------------------------------------------------
@@ -229,7 +262,8 @@ def add_replay_parser(sub) -> None:
     rp.add_argument("--gif", metavar="FILE", default=None, help="write an animated GIF of the replay (headless)")
     rp.add_argument("--gui", action="store_true", help="replay in real time in a pybullet window (needs a display)")
     rp.add_argument("--every", type=int, default=8, metavar="N", help="GIF frame every N control steps (default 8)")
-    rp.add_argument("--size", default="320x240", metavar="WxH", help="GIF size in pixels (default 320x240)")
+    rp.add_argument("--size", default=f"{DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}", metavar="WxH",
+                    help=f"GIF size in pixels, caption band included (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
     rp.add_argument("--assets", default=None,
                     help="asset folder(s) with model files and packs, ':'-separated (default: $E2R_ASSETS)")
     rp.set_defaults(func=_cmd_replay)

@@ -81,6 +81,8 @@ class Geometry:
     box_hi: np.ndarray | None
     surface_points: np.ndarray | None = None
     note: str | None = None
+    scene: dict | None = None
+    """Reference geometry for Fig. 1 (:func:`e2r.viz.draw_scene`): the table top and the object at its spawn pose."""
 
 
 def task_geometry(robot: str, obj: str) -> Geometry:
@@ -99,10 +101,26 @@ def task_geometry(robot: str, obj: str) -> Geometry:
         return Geometry(None, None, None, f"{robot} + {obj}: {exc}; AC and the GC fraction are left out")
     lo, hi = task.robot.scene.op_space()
     try:
-        return Geometry(np.asarray(lo, float), np.asarray(hi, float), object_surface_points(task.object))
+        surface = object_surface_points(task.object)
     except E2RError as exc:
         return Geometry(np.asarray(lo, float), np.asarray(hi, float), None,
-                        f"{obj}: no grasp-coverage fraction ({exc})")
+                        f"{obj}: no grasp-coverage fraction ({exc})", scene_reference(task, None))
+    return Geometry(np.asarray(lo, float), np.asarray(hi, float), surface, None, scene_reference(task, surface))
+
+
+def scene_reference(task, surface: np.ndarray | None, n: int = 800) -> dict:
+    """Fig. 1's reference geometry of ``task``: ``table`` (x0, x1, y0, y1, z_top) and ``object``
+    (<= n, 3) surface points at the object's spawn pose (world frame, m; the object settles within
+    a few millimetres of it), None when the surface is unknown. No simulator is started."""
+    sc, o = task.robot.scene, task.object
+    (cx, cy), (hx, hy) = sc.table_center_xy, sc.table_half_extents
+    out: dict = {"table": (cx - hx, cx + hx, cy - hy, cy + hy, sc.top_z), "object": None}
+    if surface is not None and len(surface):
+        pts = np.asarray(surface, np.float64)[:: max(1, len(surface) // n)]
+        c, s_ = np.cos(o.yaw), np.sin(o.yaw)
+        rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        out["object"] = pts @ rot.T + np.array([sc.object_xy[0], sc.object_xy[1], sc.top_z + o.spawn_height])
+    return out
 
 
 class _Geometries:
@@ -461,7 +479,7 @@ def _have_matplotlib() -> bool:
 
 
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=FIG_DPI)
+    fig.savefig(path, dpi=FIG_DPI, bbox_inches="tight", pad_inches=0.1)  # 3-D axis labels reach past the axes
     log.info("wrote %s", path)
     return path
 
@@ -478,12 +496,19 @@ def _pooled_paths(parts: list[tuple[int, list[np.ndarray]]], rng: np.random.Gene
     return [p for (_, ps), k in zip(parts, counts) for p in ps[:k]]
 
 
-def _fig1(paths_by_algo: dict[str, list[np.ndarray]], title: str):
+def _fig1(paths_by_algo: dict[str, list[np.ndarray]], title: str, scene: dict | None = None,
+          totals: dict[str, int] | None = None):
     from e2r import viz
 
-    fig = viz.plot_paths_panels(paths_by_algo, n=N_PATHS, rng=0)
-    fig.suptitle(title)
+    fig = viz.plot_paths_panels(paths_by_algo, n=N_PATHS, rng=0, scene=scene, totals=totals)
+    fig.suptitle(title, fontsize=11)
     return fig
+
+
+def viz_count(n: int, noun: str) -> str:
+    from e2r.viz import count_text
+
+    return count_text(n, noun)
 
 
 def _fig4(curves_by_algo: dict[str, list[dict]], grid: np.ndarray, title: str):
@@ -589,8 +614,11 @@ def write_figures(out: Path, c: Campaign, data: _Data) -> dict[str, Path]:
                                    "sizes": [ok[k]["repertoire_size"] for k in keys]}
             tables[obj] = table
             if any(curves.values()):
-                fig = _fig1(paths, f"{robot} + {obj}: successful end-effector paths up to touch "
-                                   f"(up to {N_PATHS}, pooled over seeds)")
+                totals = {a: sum(ok[k]["repertoire_size"] for k in ok if k[:3] == (robot, obj, a)) for a in c.algos}
+                n_seeds = len(c.seeds)
+                fig = _fig1(paths, f"{robot} + {obj}: successful end-effector paths up to touch\n(pooled over "
+                                   f"{viz_count(n_seeds, 'seed')}, up to {N_PATHS} drawn per algorithm)",
+                            data.geometries(robot, obj).scene, totals)
                 written[f"fig1/{robot}/{obj}"] = _save(fig, out / names[f"fig1/{robot}/{obj}"])
             fig = _fig4(curves, data.grid, f"{robot} + {obj}: coverage against rollouts (mean ± std over seeds)")
             if fig is not None:
@@ -833,8 +861,8 @@ def _plot_run(d: Path, geometry: Mapping[tuple[str, str], Geometry] | None) -> l
     if extra is None:
         raise E2RError(f"cannot plot {d}: {rec['reason']}")
     title = f"{robot} + {obj}, {_label(algo)} seed {seed}"
-    written = [_save(_fig1({algo: extra["paths"]}, f"{title}: {rec['repertoire_size']} successful paths "
-                                                 f"(up to {N_PATHS} drawn)"), d / "fig1_paths.png")]
+    written = [_save(_fig1({algo: extra["paths"]}, f"{title}\nsuccessful end-effector paths up to touch",
+                           geom.scene, {algo: rec["repertoire_size"]}), d / "fig1_paths.png")]
     fig = _fig4({algo: [extra["curve"]]}, extra["curve"]["rollouts"], f"{title}: coverage against rollouts")
     written.append(_save(fig, d / "fig4_coverage.png"))
     return written

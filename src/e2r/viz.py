@@ -98,9 +98,32 @@ def _time(p: np.ndarray) -> np.ndarray:
     return np.linspace(0.0, 1.0, len(p)) if len(p) > 1 else np.zeros(len(p))
 
 
+def draw_scene(ax, scene: Mapping[str, Any] | None, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Reference geometry on a 3-D axes: the table top (``scene["table"] = (x0, x1, y0, y1, z)``,
+    world frame, m; drawn clipped to the axes box ``lo``..``hi``) as a translucent brown rectangle
+    and the object at rest (``scene["object"]``: (k, 3) world points) as light grey dots."""
+    if not scene:
+        return
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    table = scene.get("table")
+    if table is not None:
+        x0, x1, y0, y1, z = (float(v) for v in table)
+        x0, x1, y0, y1 = max(x0, lo[0]), min(x1, hi[0]), max(y0, lo[1]), min(y1, hi[1])
+        if x0 < x1 and y0 < y1 and lo[2] <= z <= hi[2]:
+            quad = [[(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)]]
+            ax.add_collection3d(Poly3DCollection(quad, facecolors=(0.55, 0.4, 0.25, 0.18),
+                                                 edgecolors=(0.45, 0.3, 0.2, 0.5), linewidths=0.6))
+    pts = scene.get("object")
+    if pts is not None and len(pts):
+        pts = np.asarray(pts, np.float64).reshape(-1, 3)
+        ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c="0.45", s=0.6, alpha=0.35, linewidths=0, depthshade=False)
+
+
 def plot_paths(paths: Any, ax=None, n: int = N_PATHS, rng=None, *, offsets=None, limits=None,
                style: str = "points", cmap: str = "viridis", size: float = 1.0, alpha: float = 0.8,
-               linewidth: float = 0.6, title: str | None = None, colorbar: bool = False):
+               linewidth: float = 0.6, title: str | None = None, colorbar: bool = False,
+               scene: Mapping[str, Any] | None = None):
     """Fig. 1 panel: up to ``n`` randomly sampled end-effector paths (world frame, m) in 3-D.
 
     ``paths``: list of ``(len_i, 3)`` arrays, flat array + ``offsets``, or a Repertoire. Each point
@@ -108,7 +131,8 @@ def plot_paths(paths: Any, ax=None, n: int = N_PATHS, rng=None, *, offsets=None,
     coloured by its path's normalised time (0 at the start, 1 at the touch) through ``cmap``
     (vmin 0, vmax 1). ``limits=(lo, hi)`` fixes the axes (share them across panels); else the
     sampled paths' bounds. ``ax`` must be a 3-D axes (``projection="3d"``). ``rng``: Generator or
-    seed (None -> 0). Returns the figure.
+    seed (None -> 0). ``scene``: reference geometry drawn under the paths (see :func:`draw_scene`).
+    Returns the figure.
     """
     _mpl()
     from matplotlib.figure import Figure
@@ -144,12 +168,18 @@ def plot_paths(paths: Any, ax=None, n: int = N_PATHS, rng=None, *, offsets=None,
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(tuple(np.maximum(hi - lo, 1e-6)))
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
+    ax.set_box_aspect(tuple(np.maximum(hi - lo, 1e-6)), zoom=0.8)  # room for the axis labels
+    draw_scene(ax, scene, lo, hi)
+    ax.set_xlabel("x (m)", labelpad=2)
+    ax.set_ylabel("y (m)", labelpad=2)
+    ax.set_zlabel("z (m)", labelpad=2)
+    ax.tick_params(labelsize=7, pad=0)
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
     if title is not None:
-        ax.set_title(title)
+        ax.set_title(title, fontsize=10)
     if not ps:
         ax.text2D(0.5, 0.5, "no successful path", transform=ax.transAxes, ha="center", va="center")
     if colorbar:
@@ -158,10 +188,19 @@ def plot_paths(paths: Any, ax=None, n: int = N_PATHS, rng=None, *, offsets=None,
     return fig
 
 
+def count_text(n: int, noun: str) -> str:
+    """``"1 path"``, ``"2 paths"``, ``"0 paths"``."""
+    return f"{n:,} {noun}" + ("" if n == 1 else "s")
+
+
 def plot_paths_panels(paths_by_algo: Mapping[str, Any], n: int = N_PATHS, rng=None, *, limits=None,
-                      ncols: int | None = None, style: str = "points", colorbar: bool = True, **kwargs):
+                      ncols: int | None = None, style: str = "points", colorbar: bool = True,
+                      scene: Mapping[str, Any] | None = None, totals: Mapping[str, int] | None = None, **kwargs):
     """Fig. 1: one :func:`plot_paths` panel per algorithm (``paths_by_algo``: name -> paths), with
-    shared axis limits (``limits``, else the bounds of all the paths). Returns the figure."""
+    shared axis limits (``limits``, else the bounds of all the paths and of the object in
+    ``scene``), the table top and object drawn for reference (``scene``, see :func:`draw_scene`).
+    Each panel title counts the paths drawn (and, with ``totals``: name -> successes, of how many).
+    Returns the figure."""
     _mpl()
     from matplotlib.figure import Figure
 
@@ -169,22 +208,42 @@ def plot_paths_panels(paths_by_algo: Mapping[str, Any], n: int = N_PATHS, rng=No
     if not names:
         raise E2RError("plot_paths_panels: nothing to plot")
     if limits is None:
-        limits = path_limits([paths_by_algo[k] for k in names])
+        groups = [paths_by_algo[k] for k in names]
+        if scene and scene.get("object") is not None and len(scene["object"]):
+            groups.append([np.asarray(scene["object"], np.float64).reshape(-1, 3)])
+        limits = path_limits(groups)
+        if scene and scene.get("table") is not None:  # show the table top under the paths
+            lo, hi = (np.array(v, np.float64) for v in limits)
+            lo[2] = min(lo[2], float(scene["table"][4]) - 0.02)
+            limits = (lo, hi)
     ncols = ncols or min(len(names), 4)
     nrows = -(-len(names) // ncols)
-    fig = Figure(figsize=(4.2 * ncols + (0.8 if colorbar else 0), 4.0 * nrows), layout="constrained")
+    fig = Figure(figsize=(4.4 * ncols + (1.0 if colorbar else 0), 4.4 * nrows), layout="constrained")
     gen = _rng(rng)
     axes = []
     for i, name in enumerate(names):
         ax = fig.add_subplot(nrows, ncols, i + 1, projection="3d")
-        plot_paths(paths_by_algo[name], ax=ax, n=n, rng=gen, limits=limits, style=style, title=_label(name), **kwargs)
+        drawn = len(sample_paths(paths_by_algo[name], n, np.random.default_rng(0)))
+        title = f"{_label(name)}: {count_text(drawn, 'path')}"
+        if totals is not None and name in totals and totals[name] != drawn:
+            title += f" of {totals[name]:,}"
+        plot_paths(paths_by_algo[name], ax=ax, n=n, rng=gen, limits=limits, style=style, title=title, scene=scene,
+                   **kwargs)
         axes.append(ax)
     if colorbar:
         from matplotlib.cm import ScalarMappable
         from matplotlib.colors import Normalize
 
         sm = ScalarMappable(Normalize(0.0, 1.0), cmap=kwargs.get("cmap", "viridis"))
-        fig.colorbar(sm, ax=axes, shrink=0.6, label="normalised time to touch")
+        fig.colorbar(sm, ax=axes, shrink=0.55, pad=0.04, aspect=25, label="time along the path (0 start, 1 touch)")
+    if scene:
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+
+        handles = [Patch(facecolor=(0.55, 0.4, 0.25, 0.3), edgecolor=(0.45, 0.3, 0.2, 0.6), label="table top")]
+        if scene.get("object") is not None:
+            handles.append(Line2D([], [], ls="", marker="o", ms=3, color="0.45", label="object"))
+        axes[0].legend(handles=handles, loc="upper left", fontsize=7, frameon=False)
     return fig
 
 
