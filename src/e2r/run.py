@@ -511,7 +511,7 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             if first_success is None and len(algo.successes):
                 first_success = int(algo.successes.rollout_index.min())
             wall = wall_before + time.perf_counter() - t_start
-            won = np.asarray(outcomes.success, bool)
+            won = np.asarray(outcomes.valid, bool) & np.asarray(outcomes.success, bool)  # as the success archive
             if won.any():
                 coverage.add(outcomes.ee_path[won], outcomes.contact_point[won])
             record = _generation_metrics(algo, outcomes, info, first_success, wall)

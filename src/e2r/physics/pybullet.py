@@ -292,16 +292,23 @@ class PyBulletWorld(PhysicsWorld):
         the solver's constraint order. So the object and the robot are first moved far apart and
         one collision pass drops every manifold they are part of; the restore then recreates the
         saved ones in a fixed order.
+
+        That is done twice: after one pass, some contact state left by the previous rollouts still
+        reaches the next one (measured: a mug left untouched ended up to 2e-7 m elsewhere, depending on
+        which rollouts the world had run before, so a resumed run, whose fresh workers have another
+        history, drifted away from the uninterrupted one). After a second pass every rollout ends as
+        in a freshly built world, whatever ran before (tested in tests/sim/test_history.py).
         """
         c = self.cid
         if self._dynamics_changed:  # a perturbed rollout changed the object's dynamics: put them back
             pb.changeDynamics(self.obj, -1, physicsClientId=c, **self._obj_dynamics)
             self._dynamics_changed = False
-        for k, body in enumerate((self.obj, self.robot)):
-            pb.resetBasePositionAndOrientation(body, [1000.0 + 100.0 * k, 1000.0, 1000.0], [0, 0, 0, 1],
-                                               physicsClientId=c)
-        pb.performCollisionDetection(physicsClientId=c)
-        pb.restoreState(self._state, physicsClientId=c)
+        for _ in range(2):
+            for k, body in enumerate((self.obj, self.robot)):
+                pb.resetBasePositionAndOrientation(body, [1000.0 + 100.0 * k, 1000.0, 1000.0], [0, 0, 0, 1],
+                                                   physicsClientId=c)
+            pb.performCollisionDetection(physicsClientId=c)
+            pb.restoreState(self._state, physicsClientId=c)
         self._send_initial_targets()
 
     def apply_perturbation(self, p: Perturbation) -> None:
