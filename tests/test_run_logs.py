@@ -22,7 +22,8 @@ def test_run_log_has_generation_lines_and_a_closing_line(tmp_path):
     lines = (d / "run.log").read_text().splitlines()
     gens = [x for x in lines if "e2r.run: generation" in x]
     assert len(gens) == 3 and "generation 0: 12 rollouts" in gens[0] and "rollouts/s" in gens[0]
-    assert "AC " in gens[0] and "GC " in gens[0] and "first at rollout" in gens[0]
+    assert "AC " in gens[0] and "GC " in gens[0] and "successes " in gens[0]
+    assert any("first at rollout" in g for g in gens)  # the toy task succeeds within 24 rollouts
     assert "finished: 24 rollouts" in lines[-1]
 
 

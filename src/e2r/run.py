@@ -406,7 +406,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
         summary = _loop(cfg, out, task, algo, evaluate, ckpt, first_success, wall_before, progress, stop_after, pool,
                         streams=on_rollout is not None, resumed=resumed)
         fs = summary["first_success_rollout"]
-        log.info("finished: %d rollouts, %d successes, first success at rollout %s (0-based), %.1f s",
+        log.info("finished: %d rollouts, successes %d, first success at rollout %s (0-based), %.1f s",
                  summary["rollouts"], summary["successes"], "none" if fs is None else fs, summary["wall_s"])
         return summary
     except KeyboardInterrupt as exc:
@@ -519,10 +519,10 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
                           grasp_coverage_fraction=coverage.gc_fraction)
             metrics.write(json.dumps(record) + "\n")
             metrics.flush()
-            log.info("generation %d: %d rollouts, %d successes (first at rollout %s), AC %.4f, GC %d, %.1f rollouts/s",
+            log.info("generation %d: %d rollouts, successes %d (%s), AC %.4f, GC %d, %.1f rollouts/s",
                      record["generation"], record["rollouts"], record["successes"],
-                     "none" if first_success is None else first_success, record["approach_coverage"],
-                     record["grasp_coverage"], len(genomes) / max(t_eval, 1e-9))
+                     "none yet" if first_success is None else f"first at rollout {first_success}",
+                     record["approach_coverage"], record["grasp_coverage"], len(genomes) / max(t_eval, 1e-9))
             gens_here += 1
             if bar is not None:
                 if not kw:
