@@ -318,8 +318,51 @@ def spec_models(spec: RobotSpec | ObjectSpec) -> list[str]:
     return models
 
 
+def model_files(path: Path) -> list[Path]:
+    """The model file ``path`` (URDF or SDF) and every mesh file it names that exists (URDF
+    ``<mesh filename>``, SDF ``<uri>``; relative to the model's folder), sorted, no repeats."""
+    path = Path(path)
+    files = {path}
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return [path]
+    names = [m.get("filename", "") for m in root.iter("mesh")] + [(u.text or "").strip() for u in root.iter("uri")]
+    for name in names:
+        if not name or "://" in name:
+            continue
+        cand = Path(name) if Path(name).is_absolute() and Path(name).is_file() else path.parent / name.lstrip("/")
+        if cand.is_file():
+            files.add(cand)
+    return sorted(files, key=str)
+
+
+def assets_digest(specs) -> str:
+    """A 16-hex-digit hash of every model file the specs' world loads: each spec's model file(s)
+    (a robot's per-object model is already chosen by ``for_object``) and the meshes they name,
+    content only (not where they are installed). Specs must have a resolved ``root``."""
+    import hashlib
+
+    from e2r.specs import resolve_model
+
+    h = hashlib.sha256()
+    for spec in specs:
+        model = resolve_model(spec.root, spec.model)
+        base = model.parent
+        for f in model_files(model):
+            try:
+                rel = str(f.relative_to(base))
+            except ValueError:
+                rel = f.name
+            h.update(f"{type(spec).__name__}:{rel}\0".encode())
+            h.update(hashlib.sha256(f.read_bytes()).digest())
+    return h.hexdigest()[:16]
+
+
 __all__ = [
     "BUILTIN_DIR",
+    "assets_digest",
+    "model_files",
     "YCB_ATTRIBUTION",
     "OBJECT_FILE",
     "ROBOT_FILE",

@@ -117,6 +117,25 @@ def run_state(d: Path, budget: int) -> str:
     return "new"
 
 
+def _check_digest(d: Path, robot: str, obj: str, digests: dict[tuple[str, str], str]) -> None:
+    """Refuse a kept or resumed run whose assets digest (its config.json) differs from the models
+    ``robot`` + ``obj`` load now: one line naming both digests."""
+    from e2r.task import make_task
+
+    try:
+        old = json.loads((d / "config.json").read_text()).get("task", {}).get("assets_digest")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return
+    if old is None:
+        return
+    if (robot, obj) not in digests:
+        task = make_task(robot, obj)
+        digests[(robot, obj)] = task.assets_digest()
+    if old != digests[(robot, obj)]:
+        raise E2RError(f"{d} was run with assets digest {old} but {robot} + {obj} load model files with digest "
+                       f"{digests[(robot, obj)]} now: a campaign cannot mix two geometries; use another --out")
+
+
 def run_command(c: Campaign, d: Path, robot: str, obj: str, algo: str, seed: int, state: str) -> list[str]:
     """The ``e2r run`` command line of one cell."""
     cmd = [sys.executable, "-m", "e2r.cli", "run", "--no-progress", "--budget", str(c.budget)]
@@ -181,9 +200,12 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
     write_json(prev, c.to_dict())
     todo = []
     done = 0
+    digests: dict[tuple[str, str], str] = {}
     for robot, obj, algo, seed in c.cells():
         d = run_dir(out, robot, obj, algo, seed)
         state = run_state(d, c.budget)
+        if state != "new":
+            _check_digest(d, robot, obj, digests)
         if state == "done":
             done += 1
         else:

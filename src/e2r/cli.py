@@ -1,4 +1,4 @@
-"""Command line: ``e2r robots | objects | rollout | run | compare | robustness | select | plot | replay | export | view | assets import-object``.
+"""Command line: ``e2r robots | objects | rollout | run | compare | robustness | select | plot | replay | export | view | assets import-object | decompose``.
 
 User errors print one line (``e2r: error: ...``) and exit with status 2, without a traceback.
 """
@@ -91,10 +91,40 @@ def _cmd_import_object(args: argparse.Namespace) -> int:
     from e2r.mesh_import import import_object
 
     rep = import_object(args.mesh, args.name, args.mass, scale=args.scale, out=args.out, resolution=args.resolution,
-                        force=args.force)
+                        force=args.force, decomposer=args.decomposer, max_pieces=args.max_pieces)
     sx, sy, sz = (100 * v for v in rep.size)
+    err = f"; error vs the mesh: mean {rep.error.mean_mm:.2f} mm, max {rep.error.max_mm:.2f} mm" if rep.error else ""
     print(f"wrote {rep.folder} ({rep.pieces} convex pieces, {sx:.1f} x {sy:.1f} x {sz:.1f} cm, centre of mass "
-          f"{100 * rep.com_height:.1f} cm above its resting face); use it with --assets {args.out} --object {args.name}")
+          f"{100 * rep.com_height:.1f} cm above its resting face{err}); use it with --assets {args.out} --object {args.name}")
+    return 0
+
+
+def _cmd_decompose(args: argparse.Namespace) -> int:
+    import shutil
+
+    from e2r.decompose import decompose_pack
+    from e2r.registry import SOURCES, get_object
+
+    folder = Path(args.pack)
+    if not folder.is_dir():  # an object name
+        spec = get_object(args.pack, args.assets)
+        folder = Path(spec.root)
+        if not (folder / "object.toml").is_file():
+            raise E2RError(f"object {args.pack!r} is not a pack with its own folder (its model is in {spec.root}); "
+                           "nothing to decompose")
+        if SOURCES.get(("object", spec.name)) == "built-in" and args.out is None:
+            raise E2RError(f"{args.pack!r} is a built-in pack (inside the installed package): pass --out DIR to decompose "
+                           f"a copy (it then overrides the built-in with --assets DIR), or give the folder {folder}")
+    if args.out is not None:
+        dest = Path(args.out) / "objects" / folder.name
+        if dest.exists() and not args.force:
+            raise E2RError(f"{dest} already exists; pick another --out or pass --force")
+        shutil.rmtree(dest, ignore_errors=True)
+        shutil.copytree(folder, dest)
+        folder = dest
+    rep = decompose_pack(folder, args.max_pieces, threshold=args.threshold, seed=args.seed)
+    print(f"wrote {folder}/collision.obj: {rep.pieces} convex pieces; error vs the visual mesh: mean "
+          f"{rep.error.mean_mm:.2f} mm, max {rep.error.max_mm:.2f} mm (recorded in {folder}/collision.toml)")
     return 0
 
 
@@ -391,7 +421,22 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--out", default=".", help="asset folder to write into: the pack goes to OUT/objects/NAME (default .)")
     imp.add_argument("--resolution", type=int, default=100_000, help="V-HACD voxels, 10000-16000000 (default 100000)")
     imp.add_argument("--force", action="store_true", help="overwrite an existing pack")
+    imp.add_argument("--decomposer", choices=("vhacd", "coacd"), default="vhacd",
+                     help="convex decomposition: V-HACD (in pybullet, default) or CoACD (the decompose extra)")
+    imp.add_argument("--max-pieces", type=int, default=None, help="CoACD: at most this many convex pieces (default 32)")
     imp.set_defaults(func=_cmd_import_object)
+    dec = asub.add_parser("decompose", help="re-derive an object pack's collision geometry from its visual mesh (CoACD)",
+                          description="CoACD with a fixed seed; writes collision.obj, the URDF's collision and inertial, "
+                                      "and collision.toml (piece count, error vs the visual mesh in mm).")
+    dec.add_argument("pack", metavar="PACK", help="an object pack folder, or an object name (then --out is needed "
+                                                  "for a built-in one)")
+    dec.add_argument("--max-pieces", type=int, required=True, help="at most this many convex pieces (>= 1)")
+    dec.add_argument("--threshold", type=float, default=0.05, help="CoACD concavity threshold, 0.01-1 (default 0.05)")
+    dec.add_argument("--seed", type=int, default=0, help="CoACD's seed (default 0)")
+    dec.add_argument("--out", default=None, help="copy the pack to OUT/objects/NAME first and decompose the copy")
+    dec.add_argument("--assets", default=None, help=assets_help)
+    dec.add_argument("--force", action="store_true", help="with --out: overwrite an existing pack there")
+    dec.set_defaults(func=_cmd_decompose)
     ro = sub.add_parser("rollout", help="roll out genomes and print one JSON line per rollout")
     ro.add_argument("--robot", default=DEFAULT_ROBOT)
     ro.add_argument("--object", default=DEFAULT_OBJECT)

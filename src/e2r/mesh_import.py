@@ -298,6 +298,8 @@ class ImportReport:
     """Degrees: tilt of the re-origined model after a second drop at identity orientation."""
     drop_drift: float
     """m: horizontal drift of the re-origined model during that drop."""
+    error: object = None
+    """:class:`e2r.decompose.CollisionError` of the collision pieces against the mesh (mm)."""
 
 
 def import_object(
@@ -312,10 +314,14 @@ def import_object(
     spinning_friction: float = 0.01,
     rolling_friction: float = 0.001,
     force: bool = False,
+    decomposer: str = "vhacd",
+    max_pieces: int | None = None,
 ) -> ImportReport:
     """Make the object pack ``out/objects/<name>/`` from ``mesh`` (OBJ or STL, in mesh units times
     ``scale`` = metres) of ``mass`` kg. ``resolution`` is V-HACD's voxel budget (10,000-16,000,000;
-    lower is faster and coarser). Refuses to overwrite an existing pack unless ``force``.
+    lower is faster and coarser). ``decomposer`` "coacd" uses CoACD instead of V-HACD, with at most
+    ``max_pieces`` pieces (default 32) and a fixed seed. The pieces' error against the mesh is
+    measured and recorded in ``collision.toml``. Refuses to overwrite an existing pack unless ``force``.
     Raises AssetError naming the file or the argument at fault."""
     from e2r._pybullet import pb
 
@@ -328,7 +334,17 @@ def import_object(
         raise AssetError(f"--scale must be a positive number, got {scale}")
     if not 10_000 <= resolution <= 16_000_000:
         raise AssetError(f"V-HACD resolution must be in [10000, 16000000], got {resolution}")
+    if decomposer not in ("vhacd", "coacd"):
+        raise AssetError(f"--decomposer must be vhacd or coacd, got {decomposer!r}")
+    if max_pieces is not None and decomposer != "coacd":
+        raise AssetError("--max-pieces needs --decomposer coacd")
     verts, faces = read_mesh(mesh)
+    if decomposer == "coacd":
+        from e2r.decompose import coacd_version, convex_decomposition
+
+        coacd_version()  # one line naming the extra, before anything is written
+        if max_pieces is not None and (isinstance(max_pieces, bool) or not isinstance(max_pieces, int) or max_pieces < 1):
+            raise AssetError(f"--max-pieces must be an integer >= 1, got {max_pieces!r}")
     folder = Path(out) / "objects" / name
     if folder.exists() and any(folder.iterdir()) and not force:
         raise AssetError(f"{folder} already exists; pick another --name, another --out, or pass --force")
@@ -344,17 +360,26 @@ def import_object(
         _copy_materials(mesh, folder)
 
     # convex decomposition, in mesh units (the URDF scales it)
-    with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp) / "input.obj"
-        write_obj(src, verts, faces)
-        with _quiet():
-            pb.vhacd(str(src), str(folder / "collision.obj"), str(Path(tmp) / "vhacd.log"), resolution=int(resolution),
-                     maxNumVerticesPerCH=int(max_pieces_vertices))
+    if decomposer == "coacd":
+        from e2r.decompose import write_pieces
+
+        cpieces = convex_decomposition(verts, faces, max_pieces or 32)
+        write_pieces(folder / "collision.obj", cpieces, "CoACD pieces")
+    else:
+        _vhacd(folder, verts, faces, resolution, max_pieces_vertices)
     pieces = read_pieces(folder / "collision.obj") if (folder / "collision.obj").is_file() else []
     if not pieces:
-        raise AssetError(f"V-HACD produced no convex piece for {mesh}; is it a closed surface?")
-    _prepend(folder / "collision.obj", f"{name}: V-HACD of {mesh.name} (resolution {resolution}), "
-                                       f"{len(pieces)} convex pieces (one 'o' group each)")
+        raise AssetError(f"{decomposer} produced no convex piece for {mesh}; is it a closed surface?")
+    how = f"CoACD (at most {max_pieces or 32} pieces, seed 0)" if decomposer == "coacd" else f"V-HACD (resolution {resolution})"
+    _prepend(folder / "collision.obj", f"{name}: {how} of {mesh.name}, {len(pieces)} convex pieces (one 'o' group each)")
+    from e2r.decompose import collision_error
+
+    err = collision_error((verts * scale, faces), [p * scale for p in pieces])
+    (folder / "collision.toml").write_text(
+        "# How collision.obj was made (e2r assets import-object) and its error against the mesh:\n"
+        "# a sampled two-sided surface distance, millimetres (see e2r/decompose.py).\n"
+        f'decomposer = "{decomposer}"\nvisual = "{"visual" + mesh.suffix.lower()}"\npieces = {len(pieces)}\n\n[error]\n'
+        + "".join(f"{k} = {v!r}\n" for k, v in err.to_dict().items()))
     scaled = [p * scale for p in pieces]
     props = solid_properties(scaled, float(mass))
     moments, axes = principal_axes(props.inertia)
@@ -407,7 +432,19 @@ yaw = 0.0
 spawn_height = 0.005
 """)
     return ImportReport(folder=folder, pieces=len(pieces), volume=props.volume, com_height=float(com_w[2] - origin[2]),
-                        size=size, drop_tilt_deg=tilt, drop_drift=drift)
+                        size=size, drop_tilt_deg=tilt, drop_drift=drift, error=err)
+
+
+def _vhacd(folder: Path, verts: np.ndarray, faces: np.ndarray, resolution: int, max_vertices: int) -> None:
+    """V-HACD (pybullet.vhacd) of the mesh into ``folder/collision.obj``."""
+    from e2r._pybullet import pb
+
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "input.obj"
+        write_obj(src, verts, faces)
+        with _quiet():
+            pb.vhacd(str(src), str(folder / "collision.obj"), str(Path(tmp) / "vhacd.log"), resolution=int(resolution),
+                     maxNumVerticesPerCH=int(max_vertices))
 
 
 def _prepend(path: Path, line: str) -> None:

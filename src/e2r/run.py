@@ -315,6 +315,19 @@ def prepare_dir(out: Path, resume: bool, force: bool) -> None:
         raise E2RError(f"cannot write the run directory {out} ({exc.strerror or exc}); choose another --out") from None
 
 
+def check_assets_digest(out: Path, current: str) -> None:
+    """Refuse to continue the run in ``out`` when its models (``config.json``'s assets digest)
+    differ from the ones loaded now (``current``): one line naming both digests."""
+    try:
+        old = json.loads((out / "config.json").read_text()).get("task", {}).get("assets_digest")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return  # load_run_config reports a missing or corrupt config.json
+    if old is not None and old != current:
+        raise E2RError(f"{out} was run with assets digest {old} but the robot/object model files loaded now have digest "
+                       f"{current} (a model or mesh changed): results would mix two geometries; start a new run in "
+                       "another DIR")
+
+
 def load_run_config(out: Path) -> RunConfig:
     try:
         doc = json.loads((out / "config.json").read_text())
@@ -348,6 +361,8 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     check_dir(out, resume, force)
     cfg = cfg.resolved()
     task = make_task(cfg.robot, cfg.object)
+    if resume:
+        check_assets_digest(out, task.assets_digest())
     algo = make_algorithm(cfg, task.genome_dim)
     first_success: int | None = None
     wall_before = 0.0
@@ -554,6 +569,7 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             "wall_s": round(wall, 3),
             "finished": stopped is None,
             "executor": None if pool is None else {"name": pool.name, "workers": pool.workers, **pool.stats},
+            "assets_digest": task.assets_digest(),
             "versions": _versions(),
         }
         write_json(out / "summary.json", summary)

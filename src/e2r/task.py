@@ -78,7 +78,15 @@ class GraspTask:
             "closing_steps": self.controller.C,
             "control_dt": self.sim.time_step * self.robot.sim_steps_per_control,
             "pybullet_api_version": pb.getAPIVersion(),
+            "assets_digest": self.assets_digest(),
         }
+
+    def assets_digest(self) -> str:
+        """Hash of every model file this task's world loads (robot and object models and their
+        meshes, by content): runs whose digests differ simulate different geometry."""
+        from e2r.assets import assets_digest
+
+        return assets_digest([self.robot, self.object])
 
     def close(self) -> None:
         if self._world is not None:
