@@ -63,30 +63,34 @@ def main() -> int:
     ap.add_argument("--old-rev", default="1be0308")
     ap.add_argument("--robots", nargs="+", default=list(ROBOTS))
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
+    ap.add_argument("--no-old", action="store_true", help="measure the working tree's geometry only")
     args = ap.parse_args()
     old: dict = {}
     new: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
-        folders = {}
         for o in args.objects:
-            if o != "pb_mug":
+            if o != "pb_mug" and not args.no_old:
                 old_pack(args.old_rev, o, Path(tmp))
         for r in args.robots:
             for o in args.objects:
                 assets = tmp if o != "pb_mug" else None
-                old[(r, o)] = measure(r, o, args.n, args.seed, assets)
                 new[(r, o)] = measure(r, o, args.n, args.seed, None)
+                old[(r, o)] = new[(r, o)] if args.no_old else measure(r, o, args.n, args.seed, assets)
                 a, b = old[(r, o)], new[(r, o)]
+                if args.no_old:
+                    print(f"{r} {o}: {b['cpu_per_rollout']:.3f} CPU s/rollout ({b['sim_per_cpu']:.1f} sim s/CPU s)", flush=True)
+                    continue
                 print(f"{r} {o}: old {a['cpu_per_rollout']:.3f} CPU s/rollout ({a['sim_per_cpu']:.1f} sim s/CPU s), "
                       f"new {b['cpu_per_rollout']:.3f} ({b['sim_per_cpu']:.1f}); ratio {b['sim_per_cpu'] / a['sim_per_cpu']:.2f}"
                       f"{'' if a['digest'] != b['digest'] else ' (same files)'}", flush=True)
-        del folders
-    for name, res in (("old", old), ("new", new)):
+    for name, res in ((("new", new),) if args.no_old else (("old", old), ("new", new))):
         print(f"\n### {name} geometry ({'rev ' + args.old_rev if name == 'old' else 'working tree'}), {args.n} random genomes per pair\n")
         print("CPU s per rollout:\n")
         print(table(res, args.robots, args.objects, "cpu_per_rollout", ".3f"))
         print("\nsimulated s per CPU s:\n")
         print(table(res, args.robots, args.objects, "sim_per_cpu", ".1f"))
+    if args.no_old:
+        return 0
     ratio = {k: {"ratio": new[k]["sim_per_cpu"] / old[k]["sim_per_cpu"]} for k in new}
     print("\n### new / old, simulated s per CPU s (> 1: the new geometry is cheaper)\n")
     print(table(ratio, args.robots, args.objects, "ratio", ".2f"))

@@ -409,3 +409,26 @@ def merge_sequence(pieces: list[np.ndarray]) -> list[list[np.ndarray]]:
         nxt += 1
         out.append([store[k] for k in sorted(store)])
     return out
+
+
+def record_collision(folder, decomposer: str, note: str = "", samples: int = DEFAULT_SAMPLES,
+                     seed: int = DEFAULT_SEED) -> CollisionError:
+    """Measure the existing ``collision.obj`` of the object pack ``folder`` against its visual mesh
+    and write ``collision.toml`` (``decomposer`` and ``note`` say how the pieces were made)."""
+    from pathlib import Path
+
+    from e2r.mesh_import import read_mesh, read_pieces
+
+    folder = Path(folder)
+    _, _, _, vmesh = _urdf_parts(folder / "model.urdf")
+    scale = np.array([float(x) for x in vmesh.get("scale", "1 1 1").split()])
+    verts, faces = read_mesh(folder / vmesh.get("filename"))
+    pieces = read_pieces(folder / "collision.obj")
+    err = collision_error((verts * scale, faces), [p * scale for p in pieces], samples=samples, seed=seed)
+    (folder / RECORD_FILE).write_text(
+        "# How collision.obj was made and its error against the visual mesh:\n"
+        "# a sampled two-sided surface distance, millimetres (see e2r/decompose.py).\n"
+        f'decomposer = "{decomposer}"\n' + (f'note = "{note}"\n' if note else "")
+        + f'visual = "{vmesh.get("filename")}"\npieces = {len(pieces)}\n\n[error]\n'
+        + "".join(f"{k} = {v!r}\n" for k, v in err.to_dict().items()))
+    return err
