@@ -33,6 +33,7 @@ def one(out: Path, algo: str, seed: int, args) -> dict:
            "--seed", str(seed), "--budget", str(args.budget), "--no-progress"]
     for item in args.set or []:
         cmd += ["--set", item]
+    cmd += ["--sim", args.sim]
     cmd += ["--resume", str(d)] if (d / "checkpoint.npz").exists() else ["--out", str(d)]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return json.loads(summary.read_text())
@@ -47,6 +48,7 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--algos", nargs="+", default=list(ALGOS))
     ap.add_argument("--out", default="runs/first_success")
+    ap.add_argument("--sim", choices=["pybullet", "mujoco"], default="pybullet", help="physics backend")
     ap.add_argument("--set", action="append", metavar="NAME=VALUE",
                     help="hyper-parameter for every run (repeatable), e.g. eligibility=morel")
     args = ap.parse_args()

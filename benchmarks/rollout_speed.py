@@ -32,9 +32,9 @@ from e2r.sim import bare_stepping
 ALL_ROBOTS = ("kuka_claw", "baxter_2f", "kuka_allegro")
 
 
-def measure(robot: str, obj: str, n: int, seed: int, assets: str | None) -> dict:
+def measure(robot: str, obj: str, n: int, seed: int, assets: str | None, sim: str = "pybullet") -> dict:
     """Time ``n`` random rollouts of ``robot`` + ``obj`` and their bare-stepping floor."""
-    task = make_task(robot, obj, assets=assets)
+    task = make_task(robot, obj, assets=assets, sim=sim)
     t0 = time.perf_counter()
     world = task.world
     build_s = time.perf_counter() - t0
@@ -81,13 +81,14 @@ def main() -> None:
     ap.add_argument("--assets", default=None, help="asset folder with user packs (default: $E2R_ASSETS)")
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sim", choices=["pybullet", "mujoco"], default="pybullet", help="physics backend")
     args = ap.parse_args()
     assets = args.assets or os.environ.get("E2R_ASSETS") or None
     robots = ALL_ROBOTS if args.robot == "all" else (args.robot,)
     obj = args.object or ("mug" if args.robot == "all" else "pb_mug")
     results = []
     for robot in robots:
-        m = measure(robot, obj, args.n, args.seed, assets)
+        m = measure(robot, obj, args.n, args.seed, assets, args.sim)
         report(m, args.seed)
         results.append(m)
         print()

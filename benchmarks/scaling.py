@@ -51,8 +51,9 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--sim", choices=["pybullet", "mujoco"], default="pybullet", help="physics backend")
     args = ap.parse_args()
-    task = make_task(args.robot, args.object, assets=args.assets)
+    task = make_task(args.robot, args.object, assets=args.assets, sim=args.sim)
     g = np.random.default_rng(0).uniform(-1, 1, (args.n, task.genome_dim))
     rows = []
     t, ref = timed(SerialExecutor(task), g, args.reps)

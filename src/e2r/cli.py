@@ -151,7 +151,7 @@ def _load_genomes(path: str) -> np.ndarray:
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from e2r.task import make_task
 
-    task = make_task(args.robot, args.object, assets=args.assets)
+    task = make_task(args.robot, args.object, assets=args.assets, sim=args.sim)
     if args.genomes is not None:
         genomes = _load_genomes(args.genomes)
     else:
@@ -169,7 +169,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 HYPER_FLAGS = {  # flag -> algorithm keyword
     "mu": "mu", "lambda": "lambda_", "k": "k", "n_a": "n_a", "p_e": "p_e", "g_i": "g_i", "g_r": "g_r", "sigma": "sigma",
 }
-RUN_KEYS = ("robot", "object", "algo", "budget", "seed", "checkpoint_every", "init_genomes")
+RUN_KEYS = ("robot", "object", "algo", "budget", "seed", "checkpoint_every", "init_genomes", "sim")
 
 
 def _parse_value(text: str):
@@ -247,7 +247,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.resume:
         out = Path(args.resume)
         cfg = load_run_config(out)
-        changed = [k for k in RUN_KEYS if k not in ("budget", "checkpoint_every") and getattr(args, k) is not None]
+        if args.sim is not None and args.sim != cfg.sim:
+            raise E2RError(f"{out} was run with the {cfg.sim} backend; resume it with --sim {cfg.sim} (a run cannot "
+                           f"change backend; start a new run for {args.sim})")
+        changed = [k for k in RUN_KEYS if k not in ("budget", "checkpoint_every", "sim") and getattr(args, k) is not None]
         changed += [f"--{f}" for f in HYPER_FLAGS if getattr(args, f) is not None] + (["--set"] if args.set else [])
         if changed or args.config:
             raise E2RError(f"--resume continues {out} with its own config.json; drop {', '.join(changed) or '--config'} "
@@ -295,6 +298,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         if args.executor is not None:
             run_args += ["--executor", args.executor]
         run_args += ["--workers", str(args.workers if args.workers is not None else 1)]
+        if args.sim is not None:
+            run_args += ["--sim", args.sim]
         c = Campaign(robots=args.robots, objects=args.objects, algos=args.algos, seeds=list(range(args.seeds)),
                      budget=args.budget, params=params, run_args=run_args)
         _check_names(c.robots, c.objects)
@@ -393,11 +398,14 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from e2r.physics import BACKENDS
+
     parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet (E2R).")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     assets_help = "asset folder(s) with model files and packs, ':'-separated (default: $E2R_ASSETS)"
+    sim_help = "physics backend (default pybullet, the paper-faithful reference; mujoco is faster)"
     for name, func in (("robots", _cmd_robots), ("objects", _cmd_objects)):
         lp = sub.add_parser(name, help=f"list the {name} (built-in and packs), with whether their model files are found")
         lp.add_argument("--assets", default=None, help=assets_help)
@@ -445,6 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--genomes", metavar="FILE.npy", help="(n, d) genomes in [-1, 1]")
     src.add_argument("--random", metavar="N", type=int, help="N uniform random genomes")
     ro.add_argument("--seed", type=int, default=0, help="seed of --random")
+    ro.add_argument("--sim", choices=BACKENDS, default="pybullet", help=sim_help)
     ro.set_defaults(func=_cmd_rollout)
     rn = sub.add_parser("run", help="search for grasps; writes a repertoire into --out",
                         description="Run an algorithm; defaults: e2r on kuka_claw + pb_mug, 1000 rollouts, seed 0.")
@@ -454,6 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--algo", choices=["e2r", "nsmbs", "ns", "random"])
     rn.add_argument("--budget", type=int, help="rollouts, initial population included (default 1000)")
     rn.add_argument("--seed", type=int)
+    rn.add_argument("--sim", choices=BACKENDS, default=None, help=sim_help + "; a resumed run keeps its own")
     rn.add_argument("--out", help="run directory (default runs/<time>_<algo>_<robot>_<object>_s<seed>)")
     rn.add_argument("--config", metavar="FILE.toml", help="run configuration; flags override it")
     rn.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
@@ -477,6 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--algos", nargs="+", default=["e2r", "nsmbs", "ns", "random"],
                     choices=["e2r", "nsmbs", "ns", "random"])
     cp.add_argument("--seeds", type=int, default=5, help="K: seeds 0..K-1 (default 5)")
+    cp.add_argument("--sim", choices=BACKENDS, default=None, help=sim_help)
     cp.add_argument("--budget", type=int, default=1000, help="rollouts per run (default 1000)")
     cp.add_argument("--out", required=True, help="campaign directory")
     cp.add_argument("--jobs", type=int, default=1, help="runs at once (default 1)")

@@ -44,20 +44,25 @@ LAST_FRAME_MS = 1000
 
 def _read_run(run_dir: Path) -> tuple[str, str]:
     """(robot, object) from ``run_dir/config.json``."""
+    return _read_run_backend(run_dir)[:2]
+
+
+def _read_run_backend(run_dir: Path) -> tuple[str, str, str]:
+    """(robot, object, physics backend) from ``run_dir/config.json``."""
     cfg = run_dir / "config.json"
     if not run_dir.is_dir():
         raise E2RError(f"run directory not found: {run_dir}")
     try:
         doc = json.loads(cfg.read_text())
         run = doc["run"]
-        robot, obj = run["robot"], run["object"]
+        robot, obj, backend = run["robot"], run["object"], run.get("sim", "pybullet")
         if not isinstance(robot, str) or not isinstance(obj, str):
             raise TypeError("'robot' and 'object' must be names")
     except FileNotFoundError:
         raise E2RError(f"{cfg} is missing: {run_dir} is not an e2r run directory") from None
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise E2RError(f"{cfg} is corrupt ({type(exc).__name__}: {exc})") from None
-    return robot, obj
+    return robot, obj, backend
 
 
 def _pil():
@@ -124,13 +129,15 @@ def _has_display() -> bool:
 
 
 def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | None = None, gui: bool = False,
-           every: int = 8, size: tuple[int, int] = DEFAULT_SIZE, assets=None) -> dict:
+           every: int = 8, size: tuple[int, int] = DEFAULT_SIZE, assets=None, sim: str | None = None) -> dict:
     """Re-evaluate success ``index`` of the run in ``run_dir``; optionally render it.
 
     ``gif``: write an animated GIF there (headless), one frame every ``every`` control steps, of
     ``size`` (width, height) pixels, whose bottom :data:`CAPTION_PX` rows are a caption (robot,
     object, success, t_touch, time; left out below 66 pixels of height). ``gui``: replay in a pybullet window in real time (needs a
-    display). ``assets``: asset folder(s), as for :func:`e2r.make_task`. Returns ``{"index",
+    display). ``assets``: asset folder(s), as for :func:`e2r.make_task`. ``sim``: physics backend
+    (default: the run's own); a MuJoCo replay is drawn by mirroring its state into a PyBullet scene
+    at every frame (same models, same camera). Returns ``{"index",
     "success", "t_touch", "stored_t_touch", "reproduced", "gif", "frames"}``; ``reproduced`` is
     True when the replay still succeeds with the stored t_touch. Raises E2RError on a missing or
     corrupt run, an empty repertoire or an index out of range.
@@ -139,7 +146,8 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     from e2r.task import make_task
 
     d = Path(run_dir)
-    robot, obj = _read_run(d)
+    robot, obj, backend = _read_run_backend(d)
+    backend = sim or backend
     rep = load_repertoire(d)
     n = len(rep)
     try:
@@ -161,25 +169,30 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
         raise E2RError("no display for --gui; use --gif FILE to render headless")
     if gif is not None:
         _pil()  # fail before simulating when Pillow is missing
-    task = make_task(robot, obj, assets=assets)
+    task = make_task(robot, obj, assets=assets, sim=backend)
     genome = genomes[index]
     if genome.shape != (task.genome_dim,):
         raise E2RError(f"the repertoire in {d} holds genomes of shape {genome.shape}, but {robot} takes "
                        f"{task.genome_dim} genes: it belongs to another robot or e2r version")
+    view = None
     if gui:
         from e2r._pybullet import pb
         from e2r.sim import World
 
-        world = World(task.robot, task.object, task.sim, connection_mode=pb.GUI)
-    else:
-        world = task.world
+        view = World(task.robot, task.object, task.sim, connection_mode=pb.GUI)
+    world = view if gui and backend == "pybullet" else task.world
+    if backend != "pybullet" and gif is not None and view is None:
+        from e2r.sim import World
+
+        view = World(task.robot, task.object, task.sim)
     try:
         caption = height >= 3 * CAPTION_PX  # the caption band is part of the GIF's height
         render_size = (width, height - CAPTION_PX) if caption else (width, height)
-        out, frames, steps = _replay_in(world, genome, gif is not None, gui, int(every), render_size)
+        out, frames, steps = _replay_in(world, genome, gif is not None, gui, int(every), render_size,
+                                        view=None if view is world else view)
     finally:
-        if gui:
-            world.close()
+        if view is not None:
+            view.close()
         task.close()
     t_touch, stored = int(out.t_touch[0]), int(stored_touch[index])
     success = bool(out.success[0])
@@ -200,17 +213,35 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     }
 
 
-def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, size: tuple[int, int]):
+def _mirror(world, view) -> None:
+    """Copy the joint positions and the object pose of a MuJoCo ``world`` into the PyBullet ``view``."""
+    from e2r._pybullet import pb
+
+    m, d = world.m, world.d
+    for lk in world.scene_model.robot:
+        if lk.joint is not None:
+            jid = world.joint_id(lk.index)
+            pb.resetJointState(view.robot, lk.index, float(d.qpos[m.jnt_qposadr[jid]]), physicsClientId=view.cid)
+    b = world._obj_body
+    q = d.xquat[b]
+    pb.resetBasePositionAndOrientation(view.obj, d.xpos[b].tolist(), [q[1], q[2], q[3], q[0]], physicsClientId=view.cid)
+
+
+def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, size: tuple[int, int], view=None):
     """Roll ``genome`` out in ``world``: the outcome, the frames taken every ``every`` steps and
-    their control steps."""
+    their control steps. ``view``: a PyBullet world that draws a MuJoCo ``world`` (its state
+    mirrored at every frame)."""
     frames: list[np.ndarray] = []
     steps: list[int] = []
-    camera = _Camera(world, size) if render else None
+    shown = view if view is not None else world
+    camera = _Camera(shown, size) if render else None
     control_dt = world.sim.time_step * world.robot_spec.sim_steps_per_control
     last = [-1]
 
     def on_render(t: int) -> None:
         last[0] = t
+        if view is not None and (gui or t % every == 0):
+            _mirror(world, view)
         if t % every == 0:
             frames.append(camera.frame())
             steps.append(t)
@@ -218,15 +249,17 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
     if gui:
         from e2r._pybullet import pb
 
-        pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=world.cid)
-        x, y, z = world.info.rest_position
+        pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=shown.cid)
+        x, y, z = shown.info.rest_position
         pb.resetDebugVisualizerCamera(CAMERA_DISTANCE, CAMERA_YAW, CAMERA_PITCH, [x, y, z + CAMERA_LIFT],
-                                      physicsClientId=world.cid)
+                                      physicsClientId=shown.cid)
         start = time.perf_counter()
 
         def on_step(t: int) -> None:
             if render:
                 on_render(t)
+            elif view is not None:
+                _mirror(world, view)
             wait = start + (t + 1) * control_dt - time.perf_counter()  # real time
             if wait > 0:
                 time.sleep(wait)
@@ -234,6 +267,8 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
         on_step = on_render if render else None
     out = world.rollout_one(genome, on_step=on_step)
     if render and last[0] >= 0 and last[0] % every != 0:
+        if view is not None:
+            _mirror(world, view)
         frames.append(camera.frame())  # the last step (the end of the hold, or of the episode)
         steps.append(last[0])
     if gui:
@@ -264,6 +299,8 @@ def add_replay_parser(sub) -> None:
     rp.add_argument("--every", type=int, default=8, metavar="N", help="GIF frame every N control steps (default 8)")
     rp.add_argument("--size", default=f"{DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}", metavar="WxH",
                     help=f"GIF size in pixels, caption band included (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
+    rp.add_argument("--sim", choices=["pybullet", "mujoco"], default=None,
+                    help="physics backend (default: the run's own)")
     rp.add_argument("--assets", default=None,
                     help="asset folder(s) with model files and packs, ':'-separated (default: $E2R_ASSETS)")
     rp.set_defaults(func=_cmd_replay)
@@ -274,6 +311,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         from e2r.specs import ASSETS_ENV, asset_folders
 
         os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
-    result = replay(args.dir, args.index, gif=args.gif, gui=args.gui, every=args.every, size=_parse_size(args.size))
+    result = replay(args.dir, args.index, gif=args.gif, gui=args.gui, every=args.every, size=_parse_size(args.size),
+                    sim=args.sim)
     print(json.dumps(result), flush=True)
     return 0 if result["reproduced"] else 1

@@ -53,6 +53,8 @@ class RunConfig:
     checkpoint_every: int = 5
     """Generations between two checkpoints (a checkpoint is also written at the end and on SIGINT/SIGTERM)."""
     params: dict[str, Any] = field(default_factory=dict)
+    sim: str = "pybullet"
+    """Physics backend (``"pybullet"`` or ``"mujoco"``); a run cannot change it on resume."""
     init_genomes: str | None = None
     """Path of a (k, genome_dim) ``.npy`` of genomes in [-1, 1] (e.g. stored grasps) that seed
     generation 0: they are its first ``min(k, mu)`` rows, the rest are U(-1, 1) as usual (see
@@ -108,6 +110,8 @@ class RunConfig:
         d.pop("checkpoint_every")
         if d["init_genomes"] is None:  # runs without seeds keep the digest they had before the field existed
             d.pop("init_genomes")
+        if d["sim"] == "pybullet":  # PyBullet runs keep the digest they had before the field existed
+            d.pop("sim")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -183,7 +187,7 @@ def _versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
-    for pkg in ("e2r", "numpy", "scipy", "pybullet"):
+    for pkg in ("e2r", "numpy", "scipy", "pybullet", "mujoco"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:  # pragma: no cover
@@ -328,6 +332,23 @@ def check_assets_digest(out: Path, current: str) -> None:
                        "another DIR")
 
 
+def check_backend_of(out: Path, task) -> None:
+    """E2RError when the run in ``out`` was made with another physics backend or backend version
+    than ``task``'s (results of two simulators are never mixed in one run)."""
+    try:
+        described = json.loads((out / "config.json").read_text()).get("task", {})
+    except (FileNotFoundError, json.JSONDecodeError):
+        return
+    then = (described.get("backend", "pybullet"), described.get("backend_version"))
+    now = (task.backend, task.describe()["backend_version"])
+    if then[0] != now[0]:
+        raise E2RError(f"{out} was run with the {then[0]} backend; resume it with --sim {then[0]} (a run cannot "
+                       f"change backend; start a new run for {now[0]})")
+    if then[1] is not None and then[1] != now[1]:
+        raise E2RError(f"{out} was run with {then[1]} and this is {now[1]}; install {then[1].replace(' ', '==')} "
+                       "to resume it, or start a new run")
+
+
 def load_run_config(out: Path) -> RunConfig:
     try:
         doc = json.loads((out / "config.json").read_text())
@@ -360,8 +381,9 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     out = Path(out_dir)
     check_dir(out, resume, force)
     cfg = cfg.resolved()
-    task = make_task(cfg.robot, cfg.object)
+    task = make_task(cfg.robot, cfg.object, sim=cfg.sim)
     if resume:
+        check_backend_of(out, task)
         check_assets_digest(out, task.assets_digest())
     algo = make_algorithm(cfg, task.genome_dim)
     first_success: int | None = None
@@ -570,6 +592,8 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             "finished": stopped is None,
             "executor": None if pool is None else {"name": pool.name, "workers": pool.workers, **pool.stats},
             "assets_digest": task.assets_digest(),
+            "backend": task.backend,
+            "backend_version": task.describe()["backend_version"],
             "versions": _versions(),
         }
         write_json(out / "summary.json", summary)

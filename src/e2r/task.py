@@ -79,6 +79,7 @@ class GraspTask:
             "control_dt": self.sim.time_step * self.robot.sim_steps_per_control,
             "pybullet_api_version": pb.getAPIVersion(),
             "assets_digest": self.assets_digest(),
+            **({"mujoco": _mujoco_settings()} if self.backend == "mujoco" else {}),
         }
 
     def assets_digest(self) -> str:
@@ -126,6 +127,11 @@ def make_task(
             raise E2RError(f"make_task: sim={sim!r} and backend={backend!r} disagree; give one of them")
         backend, sim = sim, None
     backend = check_backend(backend or DEFAULT_BACKEND)
+    if backend == "mujoco":
+        import importlib.util
+
+        if importlib.util.find_spec("mujoco") is None:
+            raise E2RError("the MuJoCo backend needs the mujoco package: pip install 'e2r[mujoco]' (mujoco==4.0.1)")
     folders = asset_folders(assets)
     r = robot if isinstance(robot, RobotSpec) else get_robot(robot, folders)
     o = object if isinstance(object, ObjectSpec) else get_object(object, folders)
@@ -144,3 +150,9 @@ def backend_version(backend: str) -> str:
         return f"{backend} {metadata.version(backend)}"
     except metadata.PackageNotFoundError:
         return f"{backend} (not installed)"
+
+
+def _mujoco_settings() -> dict:
+    from e2r.physics.mujoco import SETTINGS
+
+    return SETTINGS.to_dict()

@@ -43,6 +43,18 @@ class SceneInfo:
     table_top_z: float
 
 
+def monitored_pairs(parents: dict[int, int], n_links: int, ignore: set[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Robot link pairs (a, b), a < b, checked for self-collision, in query order: every pair of
+    links ``-1..n_links-1`` (-1: the base) but parent-child pairs (``parents[b] == a``) and ``ignore``."""
+    pairs = []
+    for a in range(-1, n_links):
+        for b in range(a + 1, n_links):
+            if parents.get(b) == a or (a, b) in ignore:
+                continue
+            pairs.append((a, b))
+    return pairs
+
+
 class PhysicsWorld(ABC):
     """A built, settled scene for ``robot`` and ``obj`` that runs rollouts.
 
@@ -99,6 +111,10 @@ class PhysicsWorld(ABC):
     @abstractmethod
     def ee_pose(self) -> tuple:
         """Backend: world position (3,) and orientation (4,) of the end-effector link frame."""
+
+    def ee_position(self):
+        """World position (3,) of the end-effector link frame (backends may answer it faster)."""
+        return self.ee_pose()[0]
 
     @abstractmethod
     def object_position(self) -> tuple:
@@ -252,7 +268,8 @@ class PhysicsWorld(ABC):
         ``perturbation`` is applied after the restore (its arm noise at every control step)."""
         plan = self.controller.plan(genome)
         T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.T // 2
-        arm, grip = plan.arm, plan.grip
+        arm, grip = plan.arm, plan.grip.tolist()
+        moving = (~np.isnan(arm[:, 0])).tolist()  # False while the arm is frozen (closing)
         path = out.ee_path[i]
         self._g_target_closed = self._g_closed if plan.primitive < 0 else self._g_closed_by_primitive[plan.primitive]
         self.reset(perturbation)
@@ -264,6 +281,7 @@ class PhysicsWorld(ABC):
         resting_at_close = False
         last_grip = 0.0
         step, set_arm, ee_pose, touch_point = self.step, self.set_arm_targets, self.ee_pose, self.touch_point
+        ee_position = self.ee_position
         robot_table, self_collision = self.robot_table_contact, self.self_collision
         for t in range(T):
             if t == plan.t_close:
@@ -276,34 +294,30 @@ class PhysicsWorld(ABC):
             if noise is not None:  # noisy targets at every control step, frozen ones included
                 if t == plan.t_close:
                     target = frozen
-                if not np.isnan(q[0]):
+                if moving[t]:
                     target = q
                 set_arm(target + noise[t])
-            elif not np.isnan(q[0]):
+            elif moving[t]:
                 set_arm(q)
                 if record is not None:
                     record.append(("arm", t, q))
             if grip[t] != last_grip:
-                last_grip = float(grip[t])
+                last_grip = grip[t]
                 self.set_gripper_targets(self.gripper_targets(last_grip))
                 if record is not None:
                     record.append(("grip", t, last_grip))
             step(k)
             if on_step is not None:
                 on_step(t)
-            if t_touch < 0 or t == half:
-                pos, orn = ee_pose()
-                if t == half:
-                    out.b4[i] = pos
-                    out.b5[i] = orn
-                if t_touch < 0:
-                    path[t] = pos
-                    cp = touch_point()
-                    if cp is not None:
-                        t_touch = t
-                        out.b2[i] = pos
-                        out.b3[i] = orn
-                        out.contact_point[i] = self.to_object_frame(cp)
+            if t == half:
+                out.b4[i], out.b5[i] = ee_pose()
+            if t_touch < 0:
+                path[t] = ee_position()
+                cp = touch_point()
+                if cp is not None:
+                    t_touch = t
+                    out.b2[i], out.b3[i] = ee_pose()
+                    out.contact_point[i] = self.to_object_frame(cp)
             if not table_contact and robot_table():
                 table_contact = True
             if self_collision():

@@ -15,7 +15,7 @@ from e2r._pybullet import pb
 from e2r.assets import check_model
 from e2r.errors import AssetError, E2RError
 from e2r.perturb import Perturbation
-from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld
+from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, monitored_pairs
 from e2r.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
 
 log = logging.getLogger(__name__)
@@ -194,12 +194,7 @@ class PyBulletWorld(PhysicsWorld):
         # closest-point queries on link pairs (parent-child and ignored pairs excluded)
         parent = {j: pb.getJointInfo(body, j, physicsClientId=c)[16] for j in range(self.n_links)}
         ignore = r.ignored_pairs()
-        pairs = []
-        for a in range(-1, self.n_links):
-            for b in range(a + 1, self.n_links):
-                if parent.get(b) == a or (a, b) in ignore:
-                    continue
-                pairs.append((a, b))
+        pairs = monitored_pairs(parent, self.n_links, ignore)
         self._pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
         self._pair_links = np.unique(self._pairs) if len(pairs) else np.zeros(0, np.int64)
         lut = {int(link): i for i, link in enumerate(self._pair_links)}
@@ -366,6 +361,9 @@ class PyBulletWorld(PhysicsWorld):
     def ee_pose(self) -> tuple:
         ls = pb.getLinkState(self.robot, self.robot_spec.ee_link, physicsClientId=self.cid)
         return ls[4], ls[5]
+
+    def ee_position(self):
+        return pb.getLinkState(self.robot, self.robot_spec.ee_link, physicsClientId=self.cid)[4]
 
     def object_position(self) -> tuple:
         return pb.getBasePositionAndOrientation(self.obj, physicsClientId=self.cid)[0]

@@ -1,0 +1,728 @@
+"""MuJoCo backend: the same packs, read as PyBullet loads them, composed with ``mujoco.MjSpec``.
+
+No hand-written MJCF: :func:`read_scene` loads the robot and the object into a throw-away PyBullet
+DIRECT client exactly as :class:`e2r.physics.pybullet.PyBulletWorld` does (same flags, same
+``changeDynamics``), and reads back every link: parent, joint type, axis, limits and damping, mass,
+inertia diagonal and inertial frame, friction, and its collision shapes (type, size, mesh file and
+scale, pose in the link's inertial frame). :func:`build_spec` turns that into an ``MjSpec``: one
+MuJoCo body per PyBullet link, its frame at the link's inertial frame (so ``xpos`` is PyBullet's
+link position and the object's ``xpos`` is b1), meshes from the same STL/OBJ files (an OBJ with
+several ``o`` groups becomes one convex mesh per group, as PyBullet's compound of hulls), the
+shapes PyBullet meshes itself (URDF cylinders) from PyBullet's own hull vertices.
+
+Motors: PyBullet's position control is a velocity servo, ``v* = clip(0.1 (q* - q) / dt, +-v_max)``
+reached by a constraint of bounded force. Here every actuated joint has a MuJoCo velocity actuator
+(gain ``kv``, force range the pack's force, control range the pack's velocity limit) whose control
+``(q* - q) / tau`` (``tau = 10 dt``, PyBullet's position gain 0.1) is recomputed every control step.
+Self-collision: robot links do not collide with each other (as in PyBullet, which loads the robot
+without self-collision); every monitored link pair (the same pairs as PyBullet's) is an explicit
+MuJoCo contact pair with ``gap = 1 m``, i.e. detected but never active, and a rollout is invalid
+when one of them is deeper than 1 mm. Contact settings: :class:`MuJoCoSettings` (docs/mujoco.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from e2r.errors import AssetError, E2RError
+from e2r.perturb import Perturbation
+from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, monitored_pairs
+from e2r.specs import ObjectSpec, RobotSpec, SimConfig
+
+try:
+    import mujoco
+except ImportError:  # pragma: no cover - mujoco is the optional extra e2r[mujoco]
+    mujoco = None
+
+PAIR_GAP = 0.01
+"""m: the self-collision pairs are inactive (detected, never pushing) down to this penetration."""
+MESH_SUFFIXES = (".stl", ".obj")
+"""Mesh files MuJoCo reads here (PyBullet's cylinders and boxes need no file)."""
+
+
+@dataclass(frozen=True)
+class MuJoCoSettings:
+    """MuJoCo's solver and contact settings (chosen by measurement, docs/mujoco.md)."""
+
+    substeps: int = 1
+    """MuJoCo steps per physics step of ``SimConfig.time_step`` (MuJoCo's timestep is their ratio)."""
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    impratio: float = 1.0
+    iterations: int = 50
+    ls_iterations: int = 20
+    noslip_iterations: int = 0
+    """Iterations of MuJoCo's no-slip post-processing of friction forces (0: off)."""
+    tolerance: float = 1e-8
+    condim: int = 4
+    """3: sliding friction only; 4: plus torsional friction (a single contact point then resists
+    spinning, as a PyBullet contact patch of several points does)."""
+    torsional_friction: float = 0.03
+    """m: torsional friction coefficient of robot-object contacts (MuJoCo's unit: torque / normal force)."""
+    solref: tuple[float, float] = (0.02, 1.0)
+    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    """Contacts with the robot (MuJoCo's defaults)."""
+    support_solref: tuple[float, float] = (0.01, 1.0)
+    support_solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
+    """Contacts of the table and the floor: stiffer, so that the 0.9 kg drill stands as in PyBullet."""
+    servo_tau_steps: float = 10.0
+    """PyBullet's position gain 0.1: the velocity target is (q* - q) / (this x dt)."""
+    held_max_velocity: float = 10.0
+    """rad/s: velocity cap of held joints (PyBullet's held joints have none; they start on target)."""
+    link_damping: float = 0.04
+    """1/s: PyBullet's default linear and angular damping of a body, on the object's free joint."""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+SETTINGS = MuJoCoSettings()
+
+
+def mujoco_version() -> str:
+    return mujoco.__version__ if mujoco is not None else "not installed"
+
+
+# ----------------------------------------------------------------------------------------------
+# reading the models as PyBullet loads them
+@dataclass
+class Shape:
+    kind: str  # "box", "sphere", "cylinder", "capsule", "mesh"
+    size: tuple  # box half-extents / sphere (r,) / cylinder (r, half-length)
+    pos: tuple  # in the link's inertial frame
+    quat: tuple  # (w, x, y, z)
+    file: str | None = None
+    scale: tuple = (1.0, 1.0, 1.0)
+    vertices: np.ndarray | None = None  # (n, 3), in the shape frame, scaled
+
+
+@dataclass
+class Link:
+    index: int  # PyBullet link index (-1: base)
+    name: str
+    parent: int
+    joint: str | None  # "hinge", "slide" or None (fixed)
+    pos: tuple  # body (inertial) frame relative to the parent's, (3,)
+    quat: tuple  # (w, x, y, z)
+    axis: tuple = (0.0, 0.0, 1.0)  # in the body frame
+    joint_pos: tuple = (0.0, 0.0, 0.0)  # in the body frame
+    range: tuple | None = None
+    damping: float = 0.0
+    mass: float = 0.0
+    inertia: tuple = (0.0, 0.0, 0.0)
+    friction: float = 0.5
+    link_frame: tuple = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))  # link frame in the body frame
+    shapes: list[Shape] = field(default_factory=list)
+
+
+@dataclass
+class SceneModel:
+    robot: list[Link]
+    obj: Link
+    obj_spawn: tuple  # (pos (3,), quat wxyz) of the object's inertial frame in the world
+    obj_inertial: tuple  # (pos, quat xyzw): the object's inertial frame in its model frame
+    plane_friction: float
+    robot_file: Path
+    object_file: Path
+
+
+def _wxyz(q) -> tuple:
+    return (float(q[3]), float(q[0]), float(q[1]), float(q[2]))
+
+
+def read_obj_groups(path: Path) -> list[np.ndarray]:
+    """The vertices (n, 3) used by the faces of each ``o``/``g`` group of a Wavefront OBJ file."""
+    verts: list[tuple[float, float, float]] = []
+    groups: list[set[int]] = [set()]
+    try:
+        text = path.read_text(errors="replace")
+    except OSError as exc:
+        raise AssetError(f"cannot read mesh file {path}: {exc}") from None
+    for line in text.splitlines():
+        if line.startswith("v "):
+            parts = line.split()
+            verts.append((float(parts[1]), float(parts[2]), float(parts[3])))
+        elif line.startswith(("o ", "g ")):
+            if groups[-1]:
+                groups.append(set())
+        elif line.startswith("f "):
+            for tok in line.split()[1:]:
+                i = int(tok.split("/")[0])
+                groups[-1].add(i - 1 if i > 0 else len(verts) + i)
+    v = np.array(verts, dtype=np.float64).reshape(-1, 3)
+    return [v[sorted(g)] for g in groups if g]
+
+
+def read_scene(robot: RobotSpec, obj: ObjectSpec, sim: SimConfig) -> SceneModel:
+    """Load robot and object into a throw-away PyBullet client as the PyBullet backend does, and
+    read every link back (:class:`Link`)."""
+    from e2r._pybullet import pb
+    from e2r.physics.pybullet import PyBulletWorld
+    from e2r.specs import resolve_model
+
+    w = PyBulletWorld.__new__(PyBulletWorld)
+    PhysicsWorld.__init__(w, robot, obj, sim)
+    w.cid = pb.connect(pb.DIRECT)
+    c = w.cid
+    try:
+        body = w.robot = w._load_robot()
+        ob = w.obj = w._load_object()
+        for link, mu in w.robot_spec.link_friction:
+            pb.changeDynamics(body, link, lateralFriction=mu, physicsClientId=c)
+        n = pb.getNumJoints(body, physicsClientId=c)
+        for j in range(n):
+            pb.resetJointState(body, j, 0.0, physicsClientId=c)
+        links = [_read_link(pb, c, body, j) for j in range(-1, n)]
+        # body poses relative to the parent's inertial frame
+        world = {j: _com_pose(pb, c, body, j) for j in range(-1, n)}
+        for lk in links:
+            if lk.index == -1:
+                p, q = world[-1]
+            else:
+                ip, iq = pb.invertTransform(*world[lk.parent])
+                p, q = pb.multiplyTransforms(ip, iq, *world[lk.index])
+            lk.pos, lk.quat = tuple(p), _wxyz(q)
+        objl = _read_link(pb, c, ob, -1)
+        op, oq = pb.getBasePositionAndOrientation(ob, physicsClientId=c)
+        objl.pos, objl.quat = tuple(op), _wxyz(oq)
+        plane = pb.loadURDF(str(resolve_model("pybullet_data", "plane.urdf")), physicsClientId=c)
+        plane_mu = pb.getDynamicsInfo(plane, -1, physicsClientId=c)[1]
+        return SceneModel(robot=links, obj=objl, obj_spawn=(tuple(op), _wxyz(oq)), obj_inertial=w._obj_inertial,
+                          plane_friction=float(plane_mu),
+                          robot_file=resolve_model(w.robot_spec.root, w.robot_spec.model),
+                          object_file=resolve_model(obj.root, obj.model))
+    finally:
+        pb.disconnect(c)
+        w.cid = None
+
+
+def _com_pose(pb, c, body, j):
+    if j == -1:
+        return pb.getBasePositionAndOrientation(body, physicsClientId=c)
+    ls = pb.getLinkState(body, j, computeForwardKinematics=1, physicsClientId=c)
+    return ls[0], ls[1]
+
+
+def _read_link(pb, c, body, j) -> Link:
+    di = pb.getDynamicsInfo(body, j, physicsClientId=c)
+    mass, inertia, ipos, iorn = float(di[0]), tuple(float(x) for x in di[2]), di[3], di[4]
+    # the link (URDF) frame expressed in the inertial frame
+    lp, lq = pb.invertTransform(ipos, iorn)
+    lk = Link(index=j, name="base", parent=-2, joint=None, pos=(0, 0, 0), quat=(1, 0, 0, 0), mass=mass,
+              inertia=inertia, friction=float(di[1]), link_frame=(tuple(lp), _wxyz(lq)))
+    if j >= 0:
+        ji = pb.getJointInfo(body, j, physicsClientId=c)
+        lk.name, lk.parent = ji[12].decode(), int(ji[16])
+        jtype = ji[2]
+        lk.joint = {pb.JOINT_REVOLUTE: "hinge", pb.JOINT_PRISMATIC: "slide", pb.JOINT_FIXED: None}.get(jtype, "bad")
+        if lk.joint == "bad":
+            raise AssetError(f"joint {ji[1].decode()!r} (type {jtype}) of the robot model cannot be built in MuJoCo: "
+                             "only revolute, prismatic and fixed joints are supported; change its type in the model")
+        # joint frame = link frame; axis and origin in the inertial (body) frame
+        axis = pb.multiplyTransforms((0, 0, 0), lq, tuple(ji[13]), (0, 0, 0, 1))[0]
+        lk.axis = tuple(float(x) for x in axis)
+        lk.joint_pos = tuple(float(x) for x in lp)
+        lo, hi = float(ji[8]), float(ji[9])
+        lk.range = (lo, hi) if lo <= hi and lk.joint is not None else None
+        lk.damping = float(ji[6])
+    for k, s in enumerate(pb.getCollisionShapeData(body, j, physicsClientId=c)):
+        gtype, dims, fname, spos, sorn = s[2], s[3], s[4].decode(errors="replace"), s[5], s[6]
+        quat = _wxyz(sorn)
+        if gtype == pb.GEOM_BOX:
+            shape = Shape("box", tuple(0.5 * float(x) for x in dims[:3]), tuple(spos), quat)
+        elif gtype == pb.GEOM_SPHERE:
+            shape = Shape("sphere", (float(dims[0]),), tuple(spos), quat)
+        elif gtype in (pb.GEOM_CYLINDER, pb.GEOM_CAPSULE):
+            shape = Shape("cylinder" if gtype == pb.GEOM_CYLINDER else "capsule", (float(dims[1]), 0.5 * float(dims[0])),
+                          tuple(spos), quat)
+        elif gtype == pb.GEOM_MESH:
+            if fname and fname != "unknown_file":
+                shape = Shape("mesh", (), tuple(spos), quat, file=fname, scale=tuple(float(x) for x in dims[:3]))
+            else:  # a shape PyBullet meshes itself (a URDF cylinder): its hull vertices, in the inertial frame
+                nv, verts = pb.getMeshData(body, j, collisionShapeIndex=k, physicsClientId=c)
+                if nv < 4:
+                    raise AssetError(f"link {lk.name!r} of the robot model: collision shape {k} has no mesh data "
+                                     "MuJoCo can use; give it a box, sphere or mesh-file geometry")
+                shape = Shape("mesh", (), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), vertices=np.array(verts, np.float64))
+        else:
+            raise AssetError(f"link {lk.name!r}: collision shape type {gtype} cannot be built in MuJoCo; use a box, "
+                             "sphere, cylinder or an STL/OBJ mesh")
+        lk.shapes.append(shape)
+    return lk
+
+
+# ----------------------------------------------------------------------------------------------
+# composing the MuJoCo model
+TOUCH, ROBOT, OBJECT, TABLE, PLANE = 1, 2, 4, 8, 16
+
+
+def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig, st: MuJoCoSettings):
+    """The ``MjSpec`` of the scene, and the geom classes (name -> TOUCH|ROBOT, OBJECT, TABLE, PLANE)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = f"{robot.name}_{obj.name}"
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.balanceinertia = True
+    spec.compiler.boundmass = 1e-6
+    spec.compiler.boundinertia = 1e-10
+    spec.compiler.autolimits = True
+    spec.compiler.degree = False  # radians, as PyBullet
+    opt = spec.option
+    opt.timestep = sim.time_step / st.substeps
+    opt.gravity = list(sim.gravity)
+    opt.integrator = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+                      "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                      "euler": mujoco.mjtIntegrator.mjINT_EULER}[st.integrator]
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if st.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.impratio = st.impratio
+    opt.iterations = st.iterations
+    opt.ls_iterations = st.ls_iterations
+    opt.noslip_iterations = st.noslip_iterations
+    opt.tolerance = st.tolerance
+    f_obj = model.obj.friction
+    classes: dict[str, int] = {}
+    touch = set(robot.touch_links)
+    mesh_count = [0]
+
+    def add_geom(body, name, shape: Shape, where: str, friction: float, code: int):
+        g = body.add_geom()
+        g.name = name
+        g.pos, g.quat = list(shape.pos), list(shape.quat)
+        g.condim = st.condim
+        support = code in (TABLE, PLANE)
+        g.solref = list(st.support_solref if support else st.solref)
+        g.solimp = list(st.support_solimp if support else st.solimp)
+        g.margin = 0.0
+        # PyBullet multiplies the two bodies' friction coefficients; MuJoCo takes the geom of higher
+        # priority: every geom but the object's has priority 1 and friction (own x object's)
+        g.priority = 0 if code == OBJECT else 1
+        tors = st.torsional_friction if code != OBJECT else 0.0
+        g.friction = [friction * (1.0 if code == OBJECT else f_obj), tors, 0.0]
+        g.contype, g.conaffinity = (2, 3) if code == OBJECT else ((1, 2) if code & ROBOT else (2, 1))
+        g.group = 3
+        if shape.kind == "plane":
+            g.type, g.size = mujoco.mjtGeom.mjGEOM_PLANE, [0, 0, 1]
+        elif shape.kind == "box":
+            g.type, g.size = mujoco.mjtGeom.mjGEOM_BOX, list(shape.size)
+        elif shape.kind == "sphere":
+            g.type, g.size = mujoco.mjtGeom.mjGEOM_SPHERE, [shape.size[0], 0, 0]
+        elif shape.kind in ("cylinder", "capsule"):
+            g.type = mujoco.mjtGeom.mjGEOM_CYLINDER if shape.kind == "cylinder" else mujoco.mjtGeom.mjGEOM_CAPSULE
+            g.size = [shape.size[0], shape.size[1], 0]
+        else:
+            g.type = mujoco.mjtGeom.mjGEOM_MESH
+            meshes = []
+            if shape.vertices is not None:
+                meshes.append((shape.vertices, (1.0, 1.0, 1.0), None))
+            else:
+                path = Path(shape.file)
+                suffix = path.suffix.lower()
+                if not path.is_file():
+                    raise AssetError(f"mesh file not found: {path} ({where}); MuJoCo needs the collision mesh file "
+                                     "PyBullet loaded: put it back next to the model")
+                if suffix not in MESH_SUFFIXES:
+                    raise AssetError(f"mesh file {path} ({where}) is a {suffix or 'suffix-less'} file, which the MuJoCo "
+                                     "backend cannot read; convert it to STL or OBJ (e.g. with trimesh) and point the "
+                                     "model's <mesh filename> at it")
+                if suffix == ".obj":
+                    groups = read_obj_groups(path)
+                    if not groups:
+                        raise AssetError(f"mesh file {path} ({where}) has no faces; export the collision mesh with faces")
+                    meshes += [(v, shape.scale, None) for v in groups]
+                else:
+                    meshes.append((None, shape.scale, str(path)))
+            geoms = [g]
+            for k, (verts, scale, file) in enumerate(meshes):
+                if k:  # one more geom per extra convex piece, same frame and contact settings
+                    g2 = body.add_geom()
+                    for attr in ("pos", "quat", "condim", "solref", "solimp", "margin", "priority", "friction",
+                                 "contype", "conaffinity", "group", "type"):
+                        setattr(g2, attr, getattr(g, attr))
+                    g2.name = f"{name}_{k}"
+                    geoms.append(g2)
+                m = spec.add_mesh()
+                m.name = f"mesh{mesh_count[0]}"
+                mesh_count[0] += 1
+                m.scale = list(scale)
+                m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX
+                if file is not None:
+                    m.file = file
+                else:
+                    m.uservert = np.asarray(verts, np.float64).ravel().tolist()
+                geoms[k].meshname = m.name
+            for gg in geoms:
+                classes[gg.name] = code
+            return
+        classes[g.name] = code
+
+    wb = spec.worldbody
+    # floor and table
+    sc = robot.scene
+    fl = wb.add_body()
+    fl.name = "floor"
+    add_geom(fl, "plane", Shape("plane", (), (0.0, 0.0, sc.floor_z), (1, 0, 0, 0)), "floor",
+             model.plane_friction, PLANE)
+    tb = wb.add_body()
+    tb.name = "table"
+    hx, hy = sc.table_half_extents
+    ht = sc.table_thickness / 2.0
+    top_center_z = sc.top_z - ht
+    tb.pos = [sc.table_center_xy[0], sc.table_center_xy[1], top_center_z]
+    add_geom(tb, "table_top", Shape("box", (hx, hy, ht), (0, 0, 0), (1, 0, 0, 0)), "table", sc.table_friction, TABLE)
+    leg_h = (top_center_z - ht - sc.floor_z) / 2.0
+    if leg_h > 0:
+        w = sc.leg_half_width
+        k = 0
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                add_geom(tb, f"table_leg{k}", Shape("box", (w, w, leg_h), (sx * (hx - w), sy * (hy - w), -ht - leg_h),
+                                                   (1, 0, 0, 0)), "table", sc.table_friction, TABLE)
+                k += 1
+    # robot: one body per PyBullet link, frame at its inertial frame
+    bodies = {}
+    where_r = f"robot {robot.name!r}, {model.robot_file}"
+    for lk in model.robot:
+        parent = wb if lk.index == -1 else bodies[lk.parent]
+        b = parent.add_body()
+        b.name = f"link{lk.index}" if lk.index >= 0 else "base"
+        b.pos, b.quat = list(lk.pos), list(lk.quat)
+        b.mass = max(lk.mass, 1e-6)
+        b.inertia = [max(x, 1e-10) for x in lk.inertia]
+        b.ipos, b.iquat = [0, 0, 0], [1, 0, 0, 0]
+        b.explicitinertial = True
+        b.gravcomp = 1.0  # PyBullet's stiff servos hold the links' weight; here gravity is compensated
+        if lk.joint is not None:
+            jt = b.add_joint()
+            jt.name = f"j{lk.index}"
+            jt.type = mujoco.mjtJoint.mjJNT_HINGE if lk.joint == "hinge" else mujoco.mjtJoint.mjJNT_SLIDE
+            jt.axis, jt.pos = list(lk.axis), list(lk.joint_pos)
+            jt.damping = [lk.damping, 0.0, 0.0]
+            if lk.range is not None:
+                jt.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+                jt.range = list(lk.range)
+        code = ROBOT | (TOUCH if lk.index in touch else 0)
+        for k, shape in enumerate(lk.shapes):
+            add_geom(b, f"r{lk.index}_{k}", shape, f"{where_r}, link {lk.name!r}", lk.friction, code)
+        if lk.index == robot.ee_link:
+            s = b.add_site()
+            s.name = "ee"
+            s.pos, s.quat = list(lk.link_frame[0]), list(lk.link_frame[1])
+        bodies[lk.index] = b
+    # the object: a free body at its inertial frame
+    ob = wb.add_body()
+    ob.name = "object"
+    ob.pos, ob.quat = list(model.obj_spawn[0]), list(model.obj_spawn[1])
+    ob.mass, ob.inertia = model.obj.mass, list(model.obj.inertia)
+    ob.ipos, ob.iquat = [0, 0, 0], [1, 0, 0, 0]
+    ob.explicitinertial = True
+    fj = ob.add_freejoint()
+    fj.name = "object_free"
+    for k, shape in enumerate(model.obj.shapes):
+        add_geom(ob, f"o_{k}", shape, f"object {obj.name!r}, {model.object_file}", model.obj.friction, OBJECT)
+    # actuators: velocity servos on arm, gripper and held joints
+    acts = []
+    r = robot
+    for j, f, v in zip(r.arm_joints, r.arm_force, r.arm_max_velocity):
+        acts.append((j, f, v))
+    for j, f in zip(r.gripper_joints, r.gripper_force):
+        acts.append((j, f, r.gripper_max_velocity))
+    for j, _ in r.held_joints:
+        acts.append((j, r.held_force, st.held_max_velocity))
+    by_index = {lk.index: lk for lk in model.robot}
+    for j, f, v in acts:
+        if j not in by_index or by_index[j].joint is None:
+            raise AssetError(f"robot spec {robot.name!r}: joint {j} is not a revolute or prismatic joint of "
+                             f"{model.robot_file}; fix 'arm_joints', 'gripper_joints' or 'held_joints'")
+        a = spec.add_actuator()
+        a.name = f"a{j}"
+        a.target = f"j{j}"
+        a.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        # force = kv (v* - v) with |v*| <= v_max: a stalled joint pushes with exactly the pack's force
+        a.set_to_velocity(kv=f / v)
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.ctrlrange = [-v, v]
+    # self-collision monitor: explicit, never active pairs for the monitored link pairs
+    parents = {lk.index: lk.parent for lk in model.robot if lk.index >= 0}
+    n_links = len(model.robot) - 1
+    geoms_of = {lk.index: [n for n in classes if n.startswith(f"r{lk.index}_")] for lk in model.robot}
+    for a_, b_ in monitored_pairs(parents, n_links, robot.ignored_pairs()):
+        for ga in geoms_of[a_]:
+            for gb in geoms_of[b_]:
+                p = spec.add_pair()
+                p.geomname1, p.geomname2 = ga, gb
+                p.margin, p.gap = 0.0, PAIR_GAP
+                p.condim = 1
+    return spec, classes
+
+
+def _compile(spec, where: str):
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc)
+        raise AssetError(f"MuJoCo cannot build {where}: {msg}; check that file (meshes must be closed STL or OBJ "
+                         "surfaces with a volume)") from None
+
+
+class MuJoCoWorld(PhysicsWorld):
+    """The scene of :class:`e2r.physics.pybullet.PyBulletWorld`, simulated by MuJoCo."""
+
+    backend = "mujoco"
+
+    def __init__(self, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig | None = None,
+                 settings: MuJoCoSettings | None = None) -> None:
+        if mujoco is None:
+            raise E2RError("the MuJoCo backend needs the mujoco package: pip install 'e2r[mujoco]' (mujoco==4.0.1)")
+        self.m = None
+        super().__init__(robot, obj, sim)
+        self.settings = st = settings or SETTINGS
+        r = self.robot_spec
+        scene = read_scene(r, obj, self.sim)
+        self.scene_model = scene
+        spec, classes = build_spec(scene, r, obj, self.sim, st)
+        self.m = m = _compile(spec, f"robot {r.name!r} ({scene.robot_file}) with object {obj.name!r} "
+                                    f"({scene.object_file})")
+        self.d = d = mujoco.MjData(m)
+        # lookup tables
+        code = np.zeros(m.ngeom, np.int64)
+        for name, cl in classes.items():
+            code[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = cl
+        self._gcode = code
+        self._obj_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        self._ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        qadr = lambda j: int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"j{j}")])  # noqa: E731
+        self._arm_q = np.array([qadr(j) for j in r.arm_joints])
+        act_joints = list(r.arm_joints) + list(r.gripper_joints) + [j for j, _ in r.held_joints]
+        self._act_q = np.array([qadr(j) for j in act_joints])
+        self._n_arm, self._n_grip = r.n_arm, len(r.gripper_joints)
+        self._target = np.concatenate([np.array(r.initial_arm, float), self._g_open,
+                                       np.array([q for _, q in r.held_joints], float)])
+        self._inv_tau = 1.0 / (st.servo_tau_steps * self.sim.time_step)
+        self._k = r.sim_steps_per_control
+        self._sub = int(st.substeps)
+        obj_free = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
+        self._obj_qadr = int(m.jnt_qposadr[obj_free])
+        self._obj_dadr = int(m.jnt_dofadr[obj_free])
+        mass = float(m.body_mass[self._obj_body])
+        m.dof_damping[self._obj_dadr:self._obj_dadr + 3] = st.link_damping * mass
+        m.dof_damping[self._obj_dadr + 3:self._obj_dadr + 6] = st.link_damping * m.body_inertia[self._obj_body]
+        ip, iq = scene.obj_inertial  # object model frame <- inertial frame
+        self._obj_ipos = np.array(ip)
+        self._obj_irot = _quat_xyzw_to_mat(iq)
+        self._nominal = (m.body_mass[self._obj_body].copy(), m.body_inertia[self._obj_body].copy(),
+                         m.geom_friction.copy(), m.dof_damping.copy())
+        self._perturbed = False
+        # initial configuration
+        for j, q in zip(r.arm_joints, r.initial_arm):
+            d.qpos[qadr(j)] = q
+        for j, q in r.held_joints:
+            d.qpos[qadr(j)] = q
+        for j, q in zip(r.gripper_joints, r.gripper_open):
+            d.qpos[qadr(j)] = q
+        mujoco.mj_forward(m, d)
+        self._spec_state = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._phase = 0
+        self._scan_key = -1
+        self._nstep = 0
+        self._settle()
+        self._state = np.empty(mujoco.mj_stateSize(m, self._spec_state))
+        mujoco.mj_getState(m, d, self._state, self._spec_state)
+        self._contacts_valid = False
+
+    # ------------------------------------------------------------------------------------------
+    def _settle(self) -> None:
+        m, d = self.m, self.d
+        spawn_pos = d.qpos[self._obj_qadr:self._obj_qadr + 3].copy()
+        spawn_orn = _wxyz_to_xyzw(d.qpos[self._obj_qadr + 3:self._obj_qadr + 7])
+        self.step(int(round(self.sim.settle_s / self.sim.time_step)))
+        mujoco.mj_forward(m, d)  # contacts and poses of the settled state
+        self._contacts_valid = True
+        pos = d.xpos[self._obj_body].copy()
+        orn = _wxyz_to_xyzw(d.xquat[self._obj_body])
+        speed = float(np.linalg.norm(d.qvel[self._obj_dadr:self._obj_dadr + 3]))
+        flags = self._flags()
+        robot_contact = bool(flags & (_F_ROBOT_OBJ | _F_ROBOT_TABLE))
+        self._accept_settled(tuple(pos), tuple(orn), speed, bool(flags & _F_OBJ_TABLE), robot_contact, spawn_pos, spawn_orn)
+
+    # ------------------------------------------------------------------------------------------
+    # contacts: one scan per physics state, cached
+    def _flags(self) -> int:
+        if self._scan_key == self._nstep:
+            return self._scan_flags
+        d = self.d
+        flags = 0
+        if d.ncon:
+            con = d.contact
+            codes = self._gcode[con.geom]
+            pc = codes[:, 0] | codes[:, 1]
+            self._pc = pc
+            flags = int(np.bitwise_or.reduce(_FLAG_OF_PAIR[pc]))
+            if flags & _F_ROBOT_ROBOT:
+                flags &= ~_F_ROBOT_ROBOT
+                if (con.dist[(pc & (OBJECT | TABLE | PLANE)) == 0] < -SELF_COLLISION_DEPTH).any():
+                    flags |= _F_SELF
+        self._scan_key, self._scan_flags = self._nstep, flags
+        return flags
+
+    # ------------------------------------------------------------------------------------------
+    # the backend primitives of PhysicsWorld
+    def restore(self) -> None:
+        m, d = self.m, self.d
+        if self._perturbed:
+            mass, inertia, fr, damp = self._nominal
+            m.body_mass[self._obj_body] = mass
+            m.body_inertia[self._obj_body] = inertia
+            m.geom_friction[:] = fr
+            m.dof_damping[:] = damp
+            self._perturbed = False
+        mujoco.mj_setState(m, d, self._state, self._spec_state)
+        self._target[:self._n_arm] = self.robot_spec.initial_arm
+        self._target[self._n_arm:self._n_arm + self._n_grip] = self._g_open
+        self._phase = 0
+        self._nstep += 1  # invalidates the contact cache
+        self._scan_key = -1
+
+    def set_arm_targets(self, q: np.ndarray) -> None:
+        self._target[:self._n_arm] = q
+
+    def set_gripper_targets(self, q: np.ndarray) -> None:
+        self._target[self._n_arm:self._n_arm + self._n_grip] = q
+
+    def step(self, n: int) -> None:
+        m, d, k = self.m, self.d, self._k
+        step = mujoco.mj_step
+        while n > 0:
+            if self._phase == 0:  # the servo's velocity targets, once per control step
+                d.ctrl[:] = (self._target - d.qpos[self._act_q]) * self._inv_tau
+            s = min(n, k - self._phase)
+            step(m, d, s * self._sub)
+            self._phase = (self._phase + s) % k
+            n -= s
+        self._nstep += 1
+
+    def arm_positions(self) -> np.ndarray:
+        return self.d.qpos[self._arm_q]
+
+    def ee_pose(self) -> tuple:
+        d = self.d
+        q = np.empty(4)
+        mujoco.mju_mat2Quat(q, d.site_xmat[self._ee_site])
+        return d.site_xpos[self._ee_site].copy(), q[[1, 2, 3, 0]]
+
+    def ee_position(self):
+        return self.d.site_xpos[self._ee_site]
+
+    def object_position(self) -> tuple:
+        return self.d.xpos[self._obj_body].copy()
+
+    def touch_point(self):
+        if not self._flags() & _F_TOUCH:
+            return None
+        d = self.d
+        pc = self._pc
+        i = int(np.flatnonzero((pc & (TOUCH | OBJECT)) == (TOUCH | OBJECT))[0])
+        con = d.contact
+        normal, dist, pos = con.frame[i, :3], float(con.dist[i]), con.pos[i]
+        g2_is_obj = self._gcode[con.geom[i, 1]] == OBJECT
+        # the contact position is midway between the surfaces: the object's surface point
+        return pos + (0.5 * dist if g2_is_obj else -0.5 * dist) * normal
+
+    def to_object_frame(self, point_world) -> np.ndarray:
+        d, b = self.d, self._obj_body
+        R = d.xmat[b].reshape(3, 3)
+        return self._obj_irot @ (R.T @ (np.asarray(point_world) - d.xpos[b])) + self._obj_ipos
+
+    def object_supported(self) -> bool:
+        return bool(self._flags() & (_F_OBJ_TABLE | _F_OBJ_PLANE))
+
+    def object_on_table(self) -> bool:
+        return bool(self._flags() & _F_OBJ_TABLE)
+
+    def robot_table_contact(self) -> bool:
+        return bool(self._flags() & _F_ROBOT_TABLE)
+
+    def self_collision(self) -> bool:
+        return bool(self._flags() & _F_SELF)
+
+    def apply_perturbation(self, p: Perturbation) -> None:
+        m, d = self.m, self.d
+        a = self._obj_qadr
+        if p.object_offset is not None:
+            d.qpos[a:a + 3] += np.asarray(p.object_offset, float)
+        if p.object_rotation is not None:
+            from scipy.spatial.transform import Rotation
+
+            q = d.qpos[a + 3:a + 7]
+            e = Rotation.from_quat(q[[1, 2, 3, 0]]).as_euler("xyz") + np.asarray(p.object_rotation, float)
+            d.qpos[a + 3:a + 7] = Rotation.from_euler("xyz", e).as_quat()[[3, 0, 1, 2]]
+        if p.changes_dynamics:
+            mass, inertia, fr, damp = self._nominal
+            if p.lateral_friction is not None:
+                f0 = fr[self._gcode == OBJECT, 0]
+                base = float(f0[0]) if len(f0) else 1.0
+                scale = float(p.lateral_friction) / base
+                m.geom_friction[:, 0] = fr[:, 0] * scale
+            if p.mass_scale is not None:
+                m.body_mass[self._obj_body] = mass * p.mass_scale
+                m.body_inertia[self._obj_body] = inertia * p.mass_scale
+            self._perturbed = True
+        if p.joint_offset is not None:
+            if len(p.joint_offset) > self._n_arm:
+                raise E2RError(f"perturbation joint_offset has {len(p.joint_offset)} values; robot "
+                               f"{self.robot_spec.name!r} has {self._n_arm} arm joints")
+            for qa, q0, dq in zip(self._arm_q, self.robot_spec.initial_arm, p.joint_offset):
+                d.qpos[qa] = q0 + dq
+
+    def object_dynamics(self) -> tuple[float, float, float, float]:
+        m = self.m
+        f = m.geom_friction[self._gcode == OBJECT, 0]
+        mu = float(f[0]) if len(f) else float("nan")
+        return float(m.body_mass[self._obj_body]), mu, float("nan"), float("nan")
+
+    def step_with_object_force(self, force, n: int) -> None:
+        d = self.d
+        d.xfrc_applied[self._obj_body, :3] = force
+        try:
+            self.step(n)
+        finally:
+            d.xfrc_applied[self._obj_body, :3] = 0.0
+
+    def joint_id(self, link: int) -> int:
+        """MuJoCo joint id of PyBullet joint ``link``."""
+        return mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, f"j{link}")
+
+    def version(self) -> str:
+        return f"mujoco {mujoco_version()}"
+
+    def close(self) -> None:
+        self.m = self.d = None
+
+
+_F_TOUCH, _F_ROBOT_OBJ, _F_ROBOT_TABLE, _F_OBJ_TABLE, _F_OBJ_PLANE, _F_SELF = 1, 2, 4, 8, 16, 32
+_F_ROBOT_ROBOT = 64
+_PAIR_FLAGS = ((TOUCH | OBJECT, _F_TOUCH), (ROBOT | OBJECT, _F_ROBOT_OBJ), (ROBOT | TABLE, _F_ROBOT_TABLE),
+               (OBJECT | TABLE, _F_OBJ_TABLE), (OBJECT | PLANE, _F_OBJ_PLANE))
+_FLAG_OF_PAIR = np.zeros(32, np.int64)
+"""Contact flags of a contact whose two geoms' classes OR to the index."""
+for _pc in range(32):
+    for _mask, _bit in _PAIR_FLAGS:
+        if _pc & _mask == _mask:
+            _FLAG_OF_PAIR[_pc] |= _bit
+    if _pc & ROBOT and not _pc & (OBJECT | TABLE | PLANE):
+        _FLAG_OF_PAIR[_pc] |= _F_ROBOT_ROBOT
+
+
+def _wxyz_to_xyzw(q) -> np.ndarray:
+    q = np.asarray(q, float)
+    return q[[1, 2, 3, 0]]
+
+
+def _quat_xyzw_to_mat(q) -> np.ndarray:
+    x, y, z, w = (float(v) for v in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])

@@ -1,0 +1,181 @@
+"""The MuJoCo backend: built from the same packs as PyBullet, the same rollout logic, exact and
+deterministic (real MuJoCo and PyBullet, no mock)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.sim
+
+mujoco = pytest.importorskip("mujoco")
+
+
+@pytest.fixture(scope="module")
+def mj_claw():
+    from e2r import make_task
+
+    task = make_task("kuka_claw", "pb_mug", sim="mujoco")
+    yield task
+    task.close()
+
+
+def test_one_rollout_definition():
+    """Neither backend holds its own copy of the rollout, the success test or the descriptors."""
+    from e2r.physics.base import PhysicsWorld
+    from e2r.physics.mujoco import MuJoCoWorld
+    from e2r.physics.pybullet import PyBulletWorld
+
+    for cls in (PyBulletWorld, MuJoCoWorld):
+        assert issubclass(cls, PhysicsWorld)
+        for name in ("_rollout", "evaluate", "rollout_one", "_grasped", "shake", "release"):
+            assert name not in cls.__dict__, f"{cls.__name__} overrides {name}"
+
+
+@pytest.mark.parametrize("robot", ["kuka_claw", "baxter_2f", "kuka_allegro"])
+def test_kinematics_match_pybullet(robot):
+    """Every link's centre of mass and the end-effector frame are where PyBullet puts them (random joints)."""
+    from e2r import make_task
+    from e2r._pybullet import pb
+
+    tm, tp = make_task(robot, "pb_mug", sim="mujoco"), make_task(robot, "pb_mug")
+    w, p = tm.world, tp.world
+    rng = np.random.default_rng(1)
+    try:
+        for _ in range(3):
+            for lk in w.scene_model.robot:
+                if lk.joint is None:
+                    continue
+                lo, hi = lk.range if lk.range else (-1.0, 1.0)
+                q = rng.uniform(max(lo, -2.0), min(hi, 2.0))
+                pb.resetJointState(p.robot, lk.index, q, physicsClientId=p.cid)
+                w.d.qpos[w.m.jnt_qposadr[w.joint_id(lk.index)]] = q
+            mujoco.mj_kinematics(w.m, w.d)
+            for lk in w.scene_model.robot[1:]:
+                ls = pb.getLinkState(p.robot, lk.index, computeForwardKinematics=1, physicsClientId=p.cid)
+                body = mujoco.mj_name2id(w.m, mujoco.mjtObj.mjOBJ_BODY, f"link{lk.index}")
+                assert np.linalg.norm(np.array(ls[0]) - w.d.xpos[body]) < 1e-5
+            pos, orn = w.ee_pose()
+            ls = pb.getLinkState(p.robot, tm.robot.ee_link, computeForwardKinematics=1, physicsClientId=p.cid)
+            assert np.linalg.norm(np.array(ls[4]) - pos) < 1e-5
+            assert 2.0 * np.arccos(min(1.0, abs(float(np.dot(orn, ls[5]))))) < 1e-3  # rad (PyBullet: float32)
+    finally:
+        tm.close()
+        tp.close()
+
+
+def test_servo_tracks_like_pybullet(mj_claw):
+    """Position targets with the pack's velocity limit: the arm gets there at PyBullet's pace."""
+    from e2r import make_task
+
+    tp = make_task("kuka_claw", "pb_mug")
+    try:
+        target = np.array([0.5, 0.3, -0.4, 0.6, 0.2, -0.5, 0.3])
+        traj = {}
+        for name, w in (("pb", tp.world), ("mj", mj_claw.world)):
+            w.reset()
+            w.set_arm_targets(target)
+            q = []
+            for _ in range(60):
+                w.step(4)
+                q.append(np.array(w.arm_positions()))
+            traj[name] = np.array(q)
+        assert np.abs(traj["mj"][-1] - target).max() < 1e-3
+        assert np.abs(traj["mj"] - traj["pb"]).max() < 0.05  # rad, along the whole 1 s move
+    finally:
+        tp.close()
+
+
+def test_deterministic_in_any_order_and_on_a_process_pool(mj_claw):
+    from e2r.executors import ProcessExecutor
+
+    g = np.random.default_rng(5).uniform(-1, 1, (6, mj_claw.genome_dim))
+    a = mj_claw.evaluate(g)
+    b = mj_claw.evaluate(g[::-1])
+    for name in ("valid", "touched", "t_touch", "b1", "b4", "b5", "lift", "ee_path", "self_collision"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name)[::-1])
+    with ProcessExecutor(mj_claw, workers=2) as ex:
+        c = ex.evaluate(g)
+    for name in ("valid", "touched", "t_touch", "b1", "b4", "b5", "lift", "ee_path", "self_collision"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(c, name))
+    assert a.valid.any() and (a.table_contact | a.touched).any()
+
+
+@pytest.mark.parametrize("robot", ["kuka_claw", "baxter_2f", "kuka_allegro"])
+def test_every_object_settles_at_rest(robot):
+    from e2r import make_task
+    from e2r.physics.base import SETTLE_MAX_SLIDE
+
+    for obj in ("pb_mug", "mug", "apple", "chips_can", "gelatin_box", "power_drill"):
+        task = make_task(robot, obj, sim="mujoco")
+        info = task.world.info  # an AssetError if it rolls, slides, tips over or is touched
+        assert info.settle_speed < task.sim.rest_speed
+        assert np.linalg.norm(np.array(info.rest_position[:2]) - task.robot.scene.object_xy) < SETTLE_MAX_SLIDE
+        task.close()
+
+
+def test_resume_refuses_another_backend(tmp_path, mj_claw):
+    from e2r.errors import E2RError
+    from e2r import make_task
+    from e2r.run import check_backend_of
+
+    (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": mj_claw.describe()}))
+    check_backend_of(tmp_path, mj_claw)  # same backend and version: fine
+    with pytest.raises(E2RError, match="was run with the mujoco backend; resume it with --sim mujoco"):
+        check_backend_of(tmp_path, make_task("kuka_claw", "pb_mug"))
+
+
+def test_config_records_the_backend(mj_claw):
+    d = mj_claw.describe()
+    assert d["backend"] == "mujoco" and d["backend_version"] == f"mujoco {mujoco.__version__}"
+    assert d["mujoco"]["condim"] in (3, 4, 6)
+
+
+def test_a_mesh_mujoco_cannot_read_is_one_line(tmp_path):
+    """An OBJ collision mesh without faces: one AssetError naming the file and the fix."""
+    from e2r.errors import AssetError
+    from e2r import make_task
+    from e2r.specs import ObjectSpec
+
+    verts = "".join(f"v {x} {y} {z}\n" for x in (-0.02, 0.02) for y in (-0.02, 0.02) for z in (0.0, 0.04))
+    (tmp_path / "nofaces.obj").write_text("o a\n" + verts)
+    for mesh in ("nofaces.obj",):
+        (tmp_path / f"{mesh}.urdf").write_text(
+            f'<robot name="o"><link name="b"><inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" '
+            f'ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><mesh filename="{mesh}"/></geometry>'
+            '</collision></link></robot>')
+    bad = ObjectSpec(name="nofaces", model=str(tmp_path / "nofaces.obj.urdf"), root=str(tmp_path))
+    task = make_task("kuka_claw", bad, sim="mujoco")
+    with pytest.raises(AssetError, match=r"nofaces\.obj .*has no faces") as exc:
+        task.world
+    assert "\n" not in str(exc.value)
+
+
+def _stored_mujoco_grasps(robot: str, limit: int = 2) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "fixtures" / f"{robot}_grasps_mujoco.npz"
+    if not path.exists():
+        return []
+    with np.load(path) as d:
+        objs = [k[: -len("_success")] for k in d.files if k.endswith("_success") and len(d[k])]
+        return [(o, d[f"{o}_success"][:1], d[f"{o}_t_touch"][:1]) for o in objs[:limit]]
+
+
+@pytest.mark.parametrize("robot", ["baxter_2f", "kuka_allegro", "kuka_claw"])
+def test_stored_mujoco_grasps_replay(robot):
+    """Scripted grasps re-derived for MuJoCo (tests/fixtures/make_fixtures.py grasps --sim mujoco)
+    still succeed with their stored t_touch."""
+    from e2r import make_task
+
+    stored = _stored_mujoco_grasps(robot)
+    if not stored:
+        pytest.skip(f"no stored MuJoCo grasp for {robot} (tests/fixtures/{robot}_grasps_mujoco.npz)")
+    for obj, genomes, t_touch in stored:
+        task = make_task(robot, obj, sim="mujoco")
+        out = task.evaluate(genomes)
+        assert out.success.all(), f"{robot} + {obj}"
+        np.testing.assert_array_equal(out.t_touch, t_touch)
+        task.close()
