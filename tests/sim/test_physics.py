@@ -17,10 +17,13 @@ def test_scene_settles_with_object_on_table(claw_task):
     rest = np.array(w.info.rest_position)
     assert w.info.settle_speed < 1e-3
     assert abs(rest[2] - w.robot_spec.scene.top_z) < 0.01  # pb_mug's centre of mass is at its bottom
-    assert pb.getContactPoints(w.obj, w.table, physicsClientId=w.cid)
-    # the saved state is at rest: one more second with the robot idle moves the object < 1 mm
+    # the saved state is at rest: one more second with the robot idle moves the object < 1 mm.
+    # Contacts are checked after a step: getContactPoints reports the last step's contacts, and
+    # World.reset's collision pass (far from the table) leaves none behind whatever ran before.
     w.reset()
-    for _ in range(240):
+    pb.stepSimulation(physicsClientId=w.cid)
+    assert pb.getContactPoints(w.obj, w.table, physicsClientId=w.cid)
+    for _ in range(239):
         pb.stepSimulation(physicsClientId=w.cid)
     drift = np.linalg.norm(np.array(pb.getBasePositionAndOrientation(w.obj, physicsClientId=w.cid)[0]) - rest)
     assert drift < 1e-3
