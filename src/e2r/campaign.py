@@ -122,10 +122,17 @@ def _check_digest(d: Path, robot: str, obj: str, digests: dict[tuple[str, str], 
     ``robot`` + ``obj`` load now: one line naming both digests."""
     from e2r.task import make_task
 
+    from e2r.physics import PHYSICS_REVISION
+
     try:
-        old = json.loads((d / "config.json").read_text()).get("task", {}).get("assets_digest")
+        described = json.loads((d / "config.json").read_text()).get("task", {})
+        old = described.get("assets_digest")
+        backend, revision = described.get("backend", "pybullet"), described.get("physics_revision", 1)
     except (OSError, json.JSONDecodeError, AttributeError):
         return
+    if backend in PHYSICS_REVISION and revision != PHYSICS_REVISION[backend]:
+        raise E2RError(f"{d} was run at e2r physics revision {revision} of {backend} and this e2r simulates revision "
+                       f"{PHYSICS_REVISION[backend]}: a campaign cannot mix two simulated systems; use another --out")
     if old is None:
         return
     if (robot, obj) not in digests:

@@ -347,6 +347,12 @@ def check_backend_of(out: Path, task) -> None:
     if then[1] is not None and then[1] != now[1]:
         raise E2RError(f"{out} was run with {then[1]} and this is {now[1]}; install {then[1].replace(' ', '==')} "
                        "to resume it, or start a new run")
+    rev_then = described.get("physics_revision", 1)
+    rev_now = task.describe()["physics_revision"]
+    if rev_then != rev_now:
+        raise E2RError(f"{out} was run at e2r physics revision {rev_then} of {now[0]} and this e2r simulates revision "
+                       f"{rev_now} (a deliberate change of the simulated system): results would mix two systems; "
+                       "start a new run in another DIR, or resume it with the e2r release that made it")
 
 
 def load_run_config(out: Path) -> RunConfig:
@@ -594,6 +600,7 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             "assets_digest": task.assets_digest(),
             "backend": task.backend,
             "backend_version": task.describe()["backend_version"],
+            "physics_revision": task.describe()["physics_revision"],
             "versions": _versions(),
         }
         write_json(out / "summary.json", summary)

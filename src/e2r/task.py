@@ -70,6 +70,7 @@ class GraspTask:
         return {
             "backend": self.backend,
             "backend_version": backend_version(self.backend),
+            "physics_revision": physics_revision(self.backend),
             "robot": self.robot.to_dict(),
             "object": self.object.to_dict(),
             "sim": self.sim.to_dict(),
@@ -140,6 +141,13 @@ def make_task(
     for spec in (r, o):
         resolve_model(spec.root, spec.model)  # AssetError naming the missing file
     return GraspTask(r, o, sim or SimConfig(), backend)
+
+
+def physics_revision(backend: str) -> int:
+    """e2r's revision of the simulated system of ``backend`` (see :data:`e2r.physics.PHYSICS_REVISION`)."""
+    from e2r.physics import PHYSICS_REVISION
+
+    return PHYSICS_REVISION[backend]
 
 
 def backend_version(backend: str) -> str:

@@ -13,6 +13,13 @@ BACKENDS = ("pybullet", "mujoco")
 """Backend names, as for ``--sim`` and ``sim = ...`` in a run's TOML; the first is the default."""
 DEFAULT_BACKEND = BACKENDS[0]
 
+PHYSICS_REVISION: dict[str, int] = {"pybullet": 2, "mujoco": 1}
+"""Revision of e2r's own simulated system per backend (world building, reset, contact handling):
+bumped by every deliberate change that can alter an outcome, recorded in config.json and
+summary.json, and never mixed on resume. PyBullet 1: up to issue 13; 2: the reset's collision pass
+runs twice, so that no contact state of earlier rollouts survives (rare outcomes move by ~1e-7 m).
+A run directory without the field was made at revision 1."""
+
 
 def check_backend(name: str) -> str:
     """``name`` if it is a backend, else one E2RError naming the choices."""
@@ -33,4 +40,4 @@ def make_world(robot, obj, sim=None, backend: str = DEFAULT_BACKEND, **kw) -> Ph
     return MuJoCoWorld(robot, obj, sim, **kw)
 
 
-__all__ = ["BACKENDS", "DEFAULT_BACKEND", "PhysicsWorld", "SceneInfo", "check_backend", "make_world"]
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "PHYSICS_REVISION", "PhysicsWorld", "SceneInfo", "check_backend", "make_world"]

@@ -1,0 +1,45 @@
+"""e2r's physics revision: a deliberate change of the simulated system bumps it; every run records
+it and runs of two revisions are never mixed (resume, compare)."""
+
+import json
+
+import pytest
+
+from e2r import E2RError, make_task
+from e2r.campaign import _check_digest
+from e2r.physics import PHYSICS_REVISION
+from e2r.run import check_backend_of
+
+
+def test_every_backend_has_a_revision_recorded_in_the_task_description():
+    from e2r.physics import BACKENDS
+
+    assert set(PHYSICS_REVISION) == set(BACKENDS)
+    task = make_task("kuka_claw", "pb_mug")
+    assert task.describe()["physics_revision"] == PHYSICS_REVISION["pybullet"] == 2
+
+
+def test_resume_refuses_another_revision(tmp_path):
+    task = make_task("kuka_claw", "pb_mug")
+    described = task.describe()
+    (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": described}))
+    check_backend_of(tmp_path, task)  # the same revision: fine
+    described["physics_revision"] = 1
+    (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": described}))
+    with pytest.raises(E2RError, match="physics revision 1 of pybullet and this e2r simulates revision 2"):
+        check_backend_of(tmp_path, task)
+    del described["physics_revision"]  # a run made before the field existed is revision 1
+    (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": described}))
+    with pytest.raises(E2RError, match="physics revision 1"):
+        check_backend_of(tmp_path, task)
+
+
+def test_campaign_refuses_a_kept_run_of_another_revision(tmp_path):
+    task = make_task("kuka_claw", "pb_mug")
+    described = task.describe()
+    (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": described}))
+    _check_digest(tmp_path, "kuka_claw", "pb_mug", {})  # same revision and digest: fine
+    described["physics_revision"] = 1
+    (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": described}))
+    with pytest.raises(E2RError, match="cannot mix two simulated systems"):
+        _check_digest(tmp_path, "kuka_claw", "pb_mug", {})
