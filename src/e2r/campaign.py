@@ -130,7 +130,7 @@ def _check_digest(d: Path, robot: str, obj: str, digests: dict[tuple[str, str], 
         backend, revision = described.get("backend", "pybullet"), described.get("physics_revision", 1)
     except (OSError, json.JSONDecodeError, AttributeError):
         return
-    if backend in PHYSICS_REVISION and revision != PHYSICS_REVISION[backend]:
+    if described and backend in PHYSICS_REVISION and revision != PHYSICS_REVISION[backend]:
         raise E2RError(f"{d} was run at e2r physics revision {revision} of {backend} and this e2r simulates revision "
                        f"{PHYSICS_REVISION[backend]}: a campaign cannot mix two simulated systems; use another --out")
     if old is None:

@@ -347,9 +347,9 @@ def check_backend_of(out: Path, task) -> None:
     if then[1] is not None and then[1] != now[1]:
         raise E2RError(f"{out} was run with {then[1]} and this is {now[1]}; install {then[1].replace(' ', '==')} "
                        "to resume it, or start a new run")
-    rev_then = described.get("physics_revision", 1)
+    rev_then = described.get("physics_revision", 1)  # a described run without the field predates it
     rev_now = task.describe()["physics_revision"]
-    if rev_then != rev_now:
+    if described and rev_then != rev_now:
         raise E2RError(f"{out} was run at e2r physics revision {rev_then} of {now[0]} and this e2r simulates revision "
                        f"{rev_now} (a deliberate change of the simulated system): results would mix two systems; "
                        "start a new run in another DIR, or resume it with the e2r release that made it")
