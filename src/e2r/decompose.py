@@ -54,16 +54,14 @@ def hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def sample_surface(verts: np.ndarray, faces: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` points (n, 3) uniformly distributed by area on the triangles ``faces`` of ``verts``."""
-    a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    if not area.sum() > 0:
-        raise AssetError("the mesh has no surface area")
-    idx = rng.choice(len(faces), size=n, p=area / area.sum())
-    u, w = rng.random(n), rng.random(n)
-    flip = u + w > 1
-    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
-    return a[idx] + u[:, None] * (b[idx] - a[idx]) + w[:, None] * (c[idx] - a[idx])
+    """``n`` points (n, 3) uniformly distributed by area on the triangles ``faces`` of ``verts``
+    (:func:`e2r.metrics.sample_mesh_surface`, raising AssetError instead of MetricsError)."""
+    from e2r.metrics import MetricsError, sample_mesh_surface
+
+    try:
+        return sample_mesh_surface(verts, faces, n, rng)
+    except MetricsError:
+        raise AssetError("the mesh has no surface area") from None
 
 
 def _point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
