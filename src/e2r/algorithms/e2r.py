@@ -12,7 +12,7 @@ from e2r.algorithms.base import OP_EXPLORE, OP_GAUSSIAN, OP_REFINE, NoveltyAlgor
 from e2r.core.novelty import GrowingKnn, eligible_rows, growing_novelty, multi_novelty
 from e2r.core.operators import explore_refine_sigmas, gaussian_mutation
 from e2r.core.selection import most_novel, top_novel
-from e2r.outcome import DEFAULT_ELIGIBILITY
+from e2r.outcome import DEFAULT_ELIGIBILITY, DESCRIPTORS
 
 logger = logging.getLogger(__name__)
 
@@ -189,7 +189,7 @@ class E2R(NoveltyAlgorithm):
         all exact: the same picks, in the same order, as ranking the exact novelty of all."""
         n_s = len(self._successes)
         n_r = max(1, min(self.mu, n_s) // 2)
-        if self.knn_backend != "brute" and not self.reference_knn:
+        if all(self._incremental_knn(DESCRIPTORS[name]) for name in APPROACH + PREHENSION):
             self._sync_success_novelty()
             approach = self._top_exact(APPROACH, n_r, np.zeros(0, np.int64))
             idx = np.concatenate([approach, self._top_exact(PREHENSION, n_r, approach)])
