@@ -332,15 +332,18 @@ def check_assets_digest(out: Path, current: str) -> None:
                        "another DIR")
 
 
-def check_backend_of(out: Path, task) -> None:
+def check_backend_of(out: Path, task, described_now: dict | None = None) -> None:
     """E2RError when the run in ``out`` was made with another physics backend or backend version
-    than ``task``'s (results of two simulators are never mixed in one run)."""
+    than ``task``'s (results of two simulators are never mixed in one run). ``described_now``:
+    ``task.describe()`` when the caller has it already (it hashes every model file)."""
     try:
         described = json.loads((out / "config.json").read_text()).get("task", {})
     except (FileNotFoundError, json.JSONDecodeError):
         return
+    if described_now is None:
+        described_now = task.describe()
     then = (described.get("backend", "pybullet"), described.get("backend_version"))
-    now = (task.backend, task.describe()["backend_version"])
+    now = (task.backend, described_now["backend_version"])
     if then[0] != now[0]:
         raise E2RError(f"{out} was run with the {then[0]} backend; resume it with --sim {then[0]} (a run cannot "
                        f"change backend; start a new run for {now[0]})")
@@ -348,7 +351,7 @@ def check_backend_of(out: Path, task) -> None:
         raise E2RError(f"{out} was run with {then[1]} and this is {now[1]}; install {then[1].replace(' ', '==')} "
                        "to resume it, or start a new run")
     rev_then = described.get("physics_revision", 1)  # a described run without the field predates it
-    rev_now = task.describe()["physics_revision"]
+    rev_now = described_now["physics_revision"]
     if described and rev_then != rev_now:
         raise E2RError(f"{out} was run at e2r physics revision {rev_then} of {now[0]} and this e2r simulates revision "
                        f"{rev_now} (a deliberate change of the simulated system): results would mix two systems; "
@@ -388,9 +391,11 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     check_dir(out, resume, force)
     cfg = cfg.resolved()
     task = make_task(cfg.robot, cfg.object, sim=cfg.sim)
+    described = None  # task.describe(), computed once: it hashes every model file
     if resume:
-        check_backend_of(out, task)
-        check_assets_digest(out, task.assets_digest())
+        described = task.describe()
+        check_backend_of(out, task, described)
+        check_assets_digest(out, described["assets_digest"])
     algo = make_algorithm(cfg, task.genome_dim)
     first_success: int | None = None
     wall_before = 0.0
@@ -435,7 +440,9 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
                 init_doc = {"init_genomes": {"file": INIT_GENOMES_FILE, "rows": len(seeds),
                                              "used": min(len(seeds), algo.mu),
                                              "sha256": hashlib.sha256(seeds.tobytes()).hexdigest()}}
-            write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": task.describe(),
+            if described is None:
+                described = task.describe()
+            write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": described,
                                              **init_doc})
         on_rollout = None
         if evaluate is None:
@@ -447,7 +454,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
             on_rollout = True
             log.info("executor %s with %d worker(s)", pool.name, pool.workers)
         summary = _loop(cfg, out, task, algo, evaluate, ckpt, first_success, wall_before, progress, stop_after, pool,
-                        streams=on_rollout is not None, resumed=resumed)
+                        streams=on_rollout is not None, resumed=resumed, described=described)
         fs = summary["first_success_rollout"]
         log.info("finished: %d rollouts, successes %d, first success at rollout %s (0-based), %.1f s",
                  summary["rollouts"], summary["successes"], "none" if fs is None else fs, summary["wall_s"])
@@ -519,7 +526,8 @@ class _io_errors:
 
 
 def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_success, wall_before: float,
-          progress: bool, stop_after: int | None, pool, streams: bool = False, resumed: bool = False) -> dict:
+          progress: bool, stop_after: int | None, pool, streams: bool = False, resumed: bool = False,
+          described: dict | None = None) -> dict:
     """The generation loop of :func:`run`: ask, evaluate, tell, log, checkpoint; then the outputs."""
     from e2r.repertoire import save_repertoire
 
@@ -579,6 +587,8 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
     wall = wall_before + time.perf_counter() - t_start
     if bar is not None:
         bar.close()
+    if described is None:
+        described = task.describe()
     with io:
         checkpoint(wall)
         save_repertoire(out, algo.successes, meta={"robot": cfg.robot, "object": cfg.object, "algo": cfg.algo,
@@ -597,10 +607,10 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             "wall_s": round(wall, 3),
             "finished": stopped is None,
             "executor": None if pool is None else {"name": pool.name, "workers": pool.workers, **pool.stats},
-            "assets_digest": task.assets_digest(),
+            "assets_digest": described["assets_digest"],
             "backend": task.backend,
-            "backend_version": task.describe()["backend_version"],
-            "physics_revision": task.describe()["physics_revision"],
+            "backend_version": described["backend_version"],
+            "physics_revision": described["physics_revision"],
             "versions": _versions(),
         }
         write_json(out / "summary.json", summary)
