@@ -145,6 +145,10 @@ class CollisionError:
     def to_dict(self) -> dict:
         return {k: (round(v, 3) if isinstance(v, float) else v) for k, v in asdict(self).items()}
 
+    def toml_body(self) -> str:
+        """The ``key = value`` lines of the ``[error]`` table of ``collision.toml``."""
+        return "".join(f"{k} = {v!r}\n" for k, v in self.to_dict().items())
+
 
 def collision_error(visual: tuple[np.ndarray, np.ndarray], pieces: list[np.ndarray], samples: int = DEFAULT_SAMPLES,
                     seed: int = DEFAULT_SEED) -> CollisionError:
@@ -347,14 +351,13 @@ def decompose_pack(folder, max_pieces: int, threshold: float = 0.05, seed: int =
                   izz=f"{moments[2]:.9g}")
     ET.indent(tree, "  ")
     tree.write(urdf, encoding="unicode", xml_declaration=True)
-    e = err.to_dict()
     (folder / RECORD_FILE).write_text(
         "# How collision.obj was made (e2r assets decompose) and its error against the visual mesh:\n"
         "# a sampled two-sided surface distance, millimetres (see e2r/decompose.py).\n"
         f'decomposer = "coacd"\nversion = "{version}"\nvisual = "{vmesh.get("filename")}"\n'
         f"max_pieces = {max_pieces}\nthreshold = {threshold!r}\nseed = {seed}\npreprocess_resolution = {preprocess_resolution}\n"
         f"pieces = {len(pieces)}\nvolume_cm3 = {props.volume * 1e6:.3f}\n\n[error]\n"
-        + "".join(f"{k} = {v!r}\n" for k, v in e.items()))
+        + err.toml_body())
     # the spec's description names the piece count
     import re
 
@@ -428,5 +431,5 @@ def record_collision(folder, decomposer: str, note: str = "", samples: int = DEF
         "# a sampled two-sided surface distance, millimetres (see e2r/decompose.py).\n"
         f'decomposer = "{decomposer}"\n' + (f'note = "{note}"\n' if note else "")
         + f'visual = "{vmesh.get("filename")}"\npieces = {len(pieces)}\n\n[error]\n'
-        + "".join(f"{k} = {v!r}\n" for k, v in err.to_dict().items()))
+        + err.toml_body())
     return err

@@ -379,7 +379,7 @@ def import_object(
         "# How collision.obj was made (e2r assets import-object) and its error against the mesh:\n"
         "# a sampled two-sided surface distance, millimetres (see e2r/decompose.py).\n"
         f'decomposer = "{decomposer}"\nvisual = "{"visual" + mesh.suffix.lower()}"\npieces = {len(pieces)}\n\n[error]\n'
-        + "".join(f"{k} = {v!r}\n" for k, v in err.to_dict().items()))
+        + err.toml_body())
     scaled = [p * scale for p in pieces]
     props = solid_properties(scaled, float(mass))
     moments, axes = principal_axes(props.inertia)
