@@ -42,13 +42,13 @@ LAST_FRAME_MS = 1000
 """How long the GIF shows its last frame (ms)."""
 
 
-def _read_run(run_dir: Path) -> tuple[str, str]:
-    """(robot, object) from ``run_dir/config.json``."""
-    return _read_run_backend(run_dir)[:2]
-
-
 def _read_run_backend(run_dir: Path) -> tuple[str, str, str]:
     """(robot, object, physics backend) from ``run_dir/config.json``."""
+    return _read_run_config(run_dir)[1:]
+
+
+def _read_run_config(run_dir: Path) -> tuple[dict, str, str, str]:
+    """(config.json dict, robot, object, physics backend) of ``run_dir``, the file read once."""
     cfg = run_dir / "config.json"
     if not run_dir.is_dir():
         raise E2RError(f"run directory not found: {run_dir}")
@@ -62,7 +62,7 @@ def _read_run_backend(run_dir: Path) -> tuple[str, str, str]:
         raise E2RError(f"{cfg} is missing: {run_dir} is not an e2r run directory") from None
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise E2RError(f"{cfg} is corrupt ({type(exc).__name__}: {exc})") from None
-    return robot, obj, backend
+    return doc, robot, obj, backend
 
 
 def _pil():

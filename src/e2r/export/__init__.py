@@ -71,14 +71,13 @@ def _writer_class(fmt: str):
 
 def load_run(run_dir: str | os.PathLike):
     """(robot, object, config.json dict, Repertoire) of one run directory; one-line errors."""
-    from e2r.replay import _read_run
+    from e2r.replay import _read_run_config
     from e2r.repertoire import load_repertoire
 
     d = Path(run_dir)
     if d.is_dir() and not (d / "config.json").exists() and (d / "campaign.json").exists():
         raise E2RError(f"{d} is a campaign; export one of its runs: {d}/runs/<robot>/<object>/<algo>/s<seed>")
-    robot, obj = _read_run(d)
-    cfg = json.loads((d / "config.json").read_text())
+    cfg, robot, obj, _ = _read_run_config(d)
     backend = cfg.get("run", {}).get("sim") or cfg.get("task", {}).get("backend") or "pybullet"
     if backend != "pybullet":
         raise E2RError(f"{d} was run with the {backend} backend; e2r export and view re-run grasps in PyBullet "
