@@ -86,8 +86,10 @@ def load_run(run_dir: str | os.PathLike):
     return robot, obj, cfg, rep
 
 
-def pick_indices(d: Path, n: int, indices=None, select=None) -> list[int]:
-    """Repertoire positions to export: ``indices``, the grasps of selection ``select``, or all."""
+def pick_indices(d: Path, n: int, indices=None, select=None, rep=None) -> list[int]:
+    """Repertoire positions to export: ``indices``, the grasps of selection ``select``, or all.
+
+    ``rep``: the run's repertoire when the caller has loaded it already (else read from ``d``)."""
     if indices is not None and select is not None:
         raise E2RError("give --indices or --select, not both")
     if select is not None:
@@ -99,7 +101,7 @@ def pick_indices(d: Path, n: int, indices=None, select=None) -> list[int]:
             raise E2RError(f"--select {select}: no repertoire in {s}; give a selection made from {d} "
                            "(e.g. e2r select DIR --k K --out SUBDIR)")
         sel = load_repertoire(s)
-        mine = {int(r): i for i, r in enumerate(load_repertoire(d).rollout_index)}
+        mine = {int(r): i for i, r in enumerate((rep if rep is not None else load_repertoire(d)).rollout_index)}
         out = []
         for r in sel.rollout_index:
             if int(r) not in mine:
@@ -156,7 +158,7 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
     if n == 0:
         raise E2RError(f"the repertoire in {d} is empty: the run found no successful grasp to export; run it longer "
                        "(e2r run --resume DIR --budget N) or export another run")
-    chosen = pick_indices(d, n, indices, select)
+    chosen = pick_indices(d, n, indices, select, rep=rep)
     if not chosen:
         raise E2RError("no grasp selected: --indices/--select picked none")
     if images is not None and fmt in ("json", "csv"):
