@@ -198,7 +198,6 @@ class PyBulletWorld(PhysicsWorld):
         self._pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
         self._pair_links = np.unique(self._pairs) if len(pairs) else np.zeros(0, np.int64)
         lut = {int(link): i for i, link in enumerate(self._pair_links)}
-        self._pair_rows = np.array([[lut[a], lut[b]] for a, b in pairs], dtype=np.int64).reshape(-1, 2)
         # plain-Python copies for the per-step check (numpy's per-call overhead dominates at this size)
         self._pair_links_py = [int(link) for link in self._pair_links]
         self._pair_list_py = [(lut[a], lut[b], int(a), int(b)) for a, b in pairs]
@@ -207,7 +206,6 @@ class PyBulletWorld(PhysicsWorld):
         self._arm_vmax = list(r.arm_max_velocity)
         self._grip = list(zip(r.gripper_joints, r.gripper_force))
         self._touch_set = frozenset(r.touch_links)
-        self._control_dt = self.sim.time_step * r.sim_steps_per_control
         self._send_initial_targets()
 
     def _send_initial_targets(self) -> None:
@@ -346,9 +344,6 @@ class PyBulletWorld(PhysicsWorld):
             com = pb.getBasePositionAndOrientation(obj, physicsClientId=c)[0]
             pb.applyExternalForce(obj, -1, force, com, pb.WORLD_FRAME, physicsClientId=c)
             pb.stepSimulation(physicsClientId=c)
-
-    def _arm_now(self) -> np.ndarray:
-        return self.arm_positions()
 
     def step(self, n: int) -> None:
         step, c = pb.stepSimulation, self.cid
