@@ -531,7 +531,6 @@ class MuJoCoWorld(PhysicsWorld):
         self._settle()
         self._state = np.empty(mujoco.mj_stateSize(m, self._spec_state))
         mujoco.mj_getState(m, d, self._state, self._spec_state)
-        self._contacts_valid = False
 
     # ------------------------------------------------------------------------------------------
     def _settle(self) -> None:
@@ -540,7 +539,6 @@ class MuJoCoWorld(PhysicsWorld):
         spawn_orn = _wxyz_to_xyzw(d.qpos[self._obj_qadr + 3:self._obj_qadr + 7])
         self.step(int(round(self.sim.settle_s / self.sim.time_step)))
         mujoco.mj_forward(m, d)  # contacts and poses of the settled state
-        self._contacts_valid = True
         pos = d.xpos[self._obj_body].copy()
         orn = _wxyz_to_xyzw(d.xquat[self._obj_body])
         speed = float(np.linalg.norm(d.qvel[self._obj_dadr:self._obj_dadr + 3]))
