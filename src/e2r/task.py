@@ -59,8 +59,6 @@ class GraspTask:
         the restore; the result is then an :class:`e2r.perturb.PerturbedOutcomes` recording them.
         """
         g = self.controller.check(genomes)
-        if perturbations is None:
-            return self.world.evaluate(g)
         return self.world.evaluate(g, perturbations)
 
     def describe(self) -> dict:
