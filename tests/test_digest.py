@@ -10,7 +10,7 @@ import pytest
 
 import e2r
 from e2r import E2RError
-from e2r.campaign import _check_digest
+from e2r.campaign import _check_system
 from e2r.outcome import apply_eligibility, empty_outcomes
 from e2r.run import RunConfig, run
 
@@ -67,7 +67,8 @@ def test_runs_record_the_digest_and_resume_refuses_other_files(tmp_path, monkeyp
     metrics = (tmp_path / "r" / "metrics.jsonl").read_text()
     monkeypatch.setenv("E2R_ASSETS", str(pb_mug_copy(tmp_path / "edited", edit=True)))
     other = e2r.make_task("kuka_claw", "pb_mug").assets_digest()
-    with pytest.raises(E2RError, match=f"was run with assets digest {digest} but .* have digest {other}"):
+    with pytest.raises(E2RError, match=f"was run with assets digest {digest} but kuka_claw \\+ pb_mug load model files "
+                                       f"with digest {other} now .*start a new run in another DIR"):
         run(cfg, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
     assert (tmp_path / "r" / "metrics.jsonl").read_text() == metrics  # nothing computed is lost
     monkeypatch.delenv("E2R_ASSETS")
@@ -77,6 +78,6 @@ def test_runs_record_the_digest_and_resume_refuses_other_files(tmp_path, monkeyp
     # e2r compare's check of a kept run: the same line names both digests
     monkeypatch.setenv("E2R_ASSETS", str(tmp_path / "edited"))
     with pytest.raises(E2RError, match=f"assets digest {digest} but kuka_claw \\+ pb_mug load model files with digest {other}"):
-        _check_digest(tmp_path / "r", "kuka_claw", "pb_mug", {})
+        _check_system(tmp_path / "r", "kuka_claw", "pb_mug", "pybullet", {})
     monkeypatch.delenv("E2R_ASSETS")
-    _check_digest(tmp_path / "r", "kuka_claw", "pb_mug", {})  # same files: accepted
+    _check_system(tmp_path / "r", "kuka_claw", "pb_mug", "pybullet", {})  # same files: accepted

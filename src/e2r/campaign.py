@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from e2r.errors import E2RError
+from e2r.rundir import check_same_system, recorded_task
 from e2r.storage import write_json
 
 log = logging.getLogger(__name__)
@@ -58,6 +59,17 @@ class Campaign:
             raise E2RError(f"unknown algorithm(s) {bad}; choose from {', '.join(ALGORITHMS)}")
         if self.budget < 1:
             raise E2RError("--budget must be >= 1")
+
+    @property
+    def sim(self) -> str:
+        """The physics backend of the campaign's runs (``--sim`` in ``run_args``, else PyBullet)."""
+        args = self.run_args
+        for i, a in enumerate(args):
+            if a == "--sim" and i + 1 < len(args):
+                return args[i + 1]
+            if a.startswith("--sim="):
+                return a.split("=", 1)[1]
+        return "pybullet"
 
     def cells(self) -> list[tuple[str, str, str, int]]:
         """(robot, object, algo, seed) combinations, in a fixed order (seeds innermost)."""
@@ -117,30 +129,16 @@ def run_state(d: Path, budget: int) -> str:
     return "new"
 
 
-def _check_digest(d: Path, robot: str, obj: str, digests: dict[tuple[str, str], str]) -> None:
-    """Refuse a kept or resumed run whose assets digest (its config.json) differs from the models
-    ``robot`` + ``obj`` load now: one line naming both digests."""
+def _check_system(d: Path, robot: str, obj: str, sim: str, described: dict[tuple[str, str], dict]) -> None:
+    """Refuse a kept or resumed cell whose run (its config.json) simulated another system than
+    ``robot`` + ``obj`` on ``sim`` now: the rule of ``e2r run --resume`` (e2r.rundir), one line.
+    ``described``: task descriptions already taken, by (robot, object)."""
     from e2r.task import make_task
 
-    from e2r.physics import PHYSICS_REVISION
-
-    try:
-        described = json.loads((d / "config.json").read_text()).get("task", {})
-        old = described.get("assets_digest")
-        backend, revision = described.get("backend", "pybullet"), described.get("physics_revision", 1)
-    except (OSError, json.JSONDecodeError, AttributeError):
-        return
-    if described and backend in PHYSICS_REVISION and revision != PHYSICS_REVISION[backend]:
-        raise E2RError(f"{d} was run at e2r physics revision {revision} of {backend} and this e2r simulates revision "
-                       f"{PHYSICS_REVISION[backend]}: a campaign cannot mix two simulated systems; use another --out")
-    if old is None:
-        return
-    if (robot, obj) not in digests:
-        task = make_task(robot, obj)
-        digests[(robot, obj)] = task.assets_digest()
-    if old != digests[(robot, obj)]:
-        raise E2RError(f"{d} was run with assets digest {old} but {robot} + {obj} load model files with digest "
-                       f"{digests[(robot, obj)]} now: a campaign cannot mix two geometries; use another --out")
+    if (robot, obj) not in described:
+        described[(robot, obj)] = make_task(robot, obj, sim=sim).describe()
+    check_same_system(d, recorded_task(d), described[(robot, obj)],
+                      "use another --out (a campaign cannot mix two simulated systems)")
 
 
 def run_command(c: Campaign, d: Path, robot: str, obj: str, algo: str, seed: int, state: str) -> list[str]:
@@ -207,12 +205,12 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
     write_json(prev, c.to_dict())
     todo = []
     done = 0
-    digests: dict[tuple[str, str], str] = {}
+    described: dict[tuple[str, str], dict] = {}
     for robot, obj, algo, seed in c.cells():
         d = run_dir(out, robot, obj, algo, seed)
         state = run_state(d, c.budget)
         if state != "new":
-            _check_digest(d, robot, obj, digests)
+            _check_system(d, robot, obj, c.sim, described)
         if state == "done":
             done += 1
         else:

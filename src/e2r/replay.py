@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from e2r.errors import E2RError
+from e2r.rundir import read_run
 
 CAMERA_DISTANCE = 1.0
 """m: camera distance from the point it looks at (see ``CAMERA_LIFT``)."""
@@ -40,29 +41,6 @@ CAPTION_PX = 22
 """Height of the caption band under each GIF frame (pixels)."""
 LAST_FRAME_MS = 1000
 """How long the GIF shows its last frame (ms)."""
-
-
-def _read_run_backend(run_dir: Path) -> tuple[str, str, str]:
-    """(robot, object, physics backend) from ``run_dir/config.json``."""
-    return _read_run_config(run_dir)[1:]
-
-
-def _read_run_config(run_dir: Path) -> tuple[dict, str, str, str]:
-    """(config.json dict, robot, object, physics backend) of ``run_dir``, the file read once."""
-    cfg = run_dir / "config.json"
-    if not run_dir.is_dir():
-        raise E2RError(f"run directory not found: {run_dir}")
-    try:
-        doc = json.loads(cfg.read_text())
-        run = doc["run"]
-        robot, obj, backend = run["robot"], run["object"], run.get("sim", "pybullet")
-        if not isinstance(robot, str) or not isinstance(obj, str):
-            raise TypeError("'robot' and 'object' must be names")
-    except FileNotFoundError:
-        raise E2RError(f"{cfg} is missing: {run_dir} is not an e2r run directory") from None
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
-        raise E2RError(f"{cfg} is corrupt ({type(exc).__name__}: {exc})") from None
-    return doc, robot, obj, backend
 
 
 def _pil():
@@ -146,8 +124,8 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     from e2r.task import make_task
 
     d = Path(run_dir)
-    robot, obj, backend = _read_run_backend(d)
-    backend = sim or backend
+    rec = read_run(d)
+    robot, obj, backend = rec.robot, rec.object, sim or rec.backend
     rep = load_repertoire(d)
     n = len(rep)
     try:

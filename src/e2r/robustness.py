@@ -363,17 +363,13 @@ def _physics_version(task) -> dict:
 
 
 def run_backend(run_dir: Path) -> str | None:
-    """The physics backend a run used (its config.json's task description), None when not recorded."""
+    """The physics backend a run used (its config.json), None when it has no readable one."""
+    from e2r.rundir import read_run
+
     try:
-        doc = json.loads((Path(run_dir) / "config.json").read_text())
-    except (OSError, json.JSONDecodeError):
+        return read_run(run_dir).backend
+    except E2RError:
         return None
-    task = doc.get("task") if isinstance(doc, dict) else None
-    run = doc.get("run") if isinstance(doc, dict) else None
-    for src in (task, run):
-        if isinstance(src, dict) and isinstance(src.get("backend"), str):
-            return src["backend"]
-    return None
 
 
 def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, trials: dict[str, int] | str | int | None = None,

@@ -34,6 +34,7 @@ import numpy as np
 
 from e2r.errors import E2RError
 from e2r.storage import CorruptFileError, atomic_path, load_tree, save_tree, write_json
+from e2r.rundir import check_same_system, recorded_task
 
 log = logging.getLogger(__name__)
 
@@ -319,45 +320,6 @@ def prepare_dir(out: Path, resume: bool, force: bool) -> None:
         raise E2RError(f"cannot write the run directory {out} ({exc.strerror or exc}); choose another --out") from None
 
 
-def check_assets_digest(out: Path, current: str) -> None:
-    """Refuse to continue the run in ``out`` when its models (``config.json``'s assets digest)
-    differ from the ones loaded now (``current``): one line naming both digests."""
-    try:
-        old = json.loads((out / "config.json").read_text()).get("task", {}).get("assets_digest")
-    except (OSError, json.JSONDecodeError, AttributeError):
-        return  # load_run_config reports a missing or corrupt config.json
-    if old is not None and old != current:
-        raise E2RError(f"{out} was run with assets digest {old} but the robot/object model files loaded now have digest "
-                       f"{current} (a model or mesh changed): results would mix two geometries; start a new run in "
-                       "another DIR")
-
-
-def check_backend_of(out: Path, task, described_now: dict | None = None) -> None:
-    """E2RError when the run in ``out`` was made with another physics backend or backend version
-    than ``task``'s (results of two simulators are never mixed in one run). ``described_now``:
-    ``task.describe()`` when the caller has it already (it hashes every model file)."""
-    try:
-        described = json.loads((out / "config.json").read_text()).get("task", {})
-    except (FileNotFoundError, json.JSONDecodeError):
-        return
-    if described_now is None:
-        described_now = task.describe()
-    then = (described.get("backend", "pybullet"), described.get("backend_version"))
-    now = (task.backend, described_now["backend_version"])
-    if then[0] != now[0]:
-        raise E2RError(f"{out} was run with the {then[0]} backend; resume it with --sim {then[0]} (a run cannot "
-                       f"change backend; start a new run for {now[0]})")
-    if then[1] is not None and then[1] != now[1]:
-        raise E2RError(f"{out} was run with {then[1]} and this is {now[1]}; install {then[1].replace(' ', '==')} "
-                       "to resume it, or start a new run")
-    rev_then = described.get("physics_revision", 1)  # a described run without the field predates it
-    rev_now = described_now["physics_revision"]
-    if described and rev_then != rev_now:
-        raise E2RError(f"{out} was run at e2r physics revision {rev_then} of {now[0]} and this e2r simulates revision "
-                       f"{rev_now} (a deliberate change of the simulated system): results would mix two systems; "
-                       "start a new run in another DIR, or resume it with the e2r release that made it")
-
-
 def load_run_config(out: Path) -> RunConfig:
     try:
         doc = json.loads((out / "config.json").read_text())
@@ -394,8 +356,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     described = None  # task.describe(), computed once: it hashes every model file
     if resume:
         described = task.describe()
-        check_backend_of(out, task, described)
-        check_assets_digest(out, described["assets_digest"])
+        check_same_system(out, recorded_task(out), described, "start a new run in another DIR")
     algo = make_algorithm(cfg, task.genome_dim)
     first_success: int | None = None
     wall_before = 0.0

@@ -119,12 +119,13 @@ def test_every_object_settles_at_rest(robot):
 def test_resume_refuses_another_backend(tmp_path, mj_claw):
     from e2r.errors import E2RError
     from e2r import make_task
-    from e2r.run import check_backend_of
+    from e2r.rundir import check_same_system, recorded_task
 
     (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": mj_claw.describe()}))
-    check_backend_of(tmp_path, mj_claw)  # same backend and version: fine
-    with pytest.raises(E2RError, match="was run with the mujoco backend; resume it with --sim mujoco"):
-        check_backend_of(tmp_path, make_task("kuka_claw", "pb_mug"))
+    fix = "start a new run in another DIR"
+    check_same_system(tmp_path, recorded_task(tmp_path), mj_claw.describe(), fix)  # same backend and version: fine
+    with pytest.raises(E2RError, match="was run with the mujoco backend and this is pybullet.*use --sim mujoco"):
+        check_same_system(tmp_path, recorded_task(tmp_path), make_task("kuka_claw", "pb_mug").describe(), fix)
 
 
 def test_config_records_the_backend(mj_claw):

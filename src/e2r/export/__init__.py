@@ -71,19 +71,18 @@ def _writer_class(fmt: str):
 
 def load_run(run_dir: str | os.PathLike):
     """(robot, object, config.json dict, Repertoire) of one run directory; one-line errors."""
-    from e2r.replay import _read_run_config
     from e2r.repertoire import load_repertoire
+    from e2r.rundir import read_run
 
     d = Path(run_dir)
     if d.is_dir() and not (d / "config.json").exists() and (d / "campaign.json").exists():
         raise E2RError(f"{d} is a campaign; export one of its runs: {d}/runs/<robot>/<object>/<algo>/s<seed>")
-    cfg, robot, obj, _ = _read_run_config(d)
-    backend = cfg.get("run", {}).get("sim") or cfg.get("task", {}).get("backend") or "pybullet"
-    if backend != "pybullet":
-        raise E2RError(f"{d} was run with the {backend} backend; e2r export and view re-run grasps in PyBullet "
+    rec = read_run(d)
+    if rec.backend != "pybullet":
+        raise E2RError(f"{d} was run with the {rec.backend} backend; e2r export and view re-run grasps in PyBullet "
                        "only: export a PyBullet run")
     rep = load_repertoire(d)
-    return robot, obj, cfg, rep
+    return rec.robot, rec.object, rec.config, rep
 
 
 def pick_indices(d: Path, n: int, indices=None, select=None, rep=None) -> list[int]:

@@ -1,0 +1,94 @@
+"""What a run directory records about the system it simulated, read in one place, and the one rule
+for adding results to it (``e2r run --resume``, ``e2r compare`` keeping or resuming a cell).
+
+A run's ``config.json`` holds ``run`` (robot, object, algorithm, budget, ``sim``) and ``task``, the
+task description taken when the run started (``GraspTask.describe()``: backend, backend version,
+e2r's physics revision, assets digest, ...). Results of two simulated systems are never mixed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from e2r.errors import E2RError
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """The parsed ``config.json`` of one run directory."""
+
+    path: Path
+    config: dict
+    robot: str
+    object: str
+    backend: str
+    """The physics backend the run used (``"pybullet"`` for runs made before it was recorded)."""
+    task: dict = field(default_factory=dict)
+    """The recorded task description (``{}`` when the run predates it)."""
+
+
+def read_run(run_dir: str | Path) -> RunRecord:
+    """The record of ``run_dir``; E2RError (one line) when it is missing or corrupt."""
+    d = Path(run_dir)
+    cfg = d / "config.json"
+    if not d.is_dir():
+        raise E2RError(f"run directory not found: {d}")
+    try:
+        doc = json.loads(cfg.read_text())
+        run = doc["run"]
+        robot, obj = run["robot"], run["object"]
+        if not isinstance(robot, str) or not isinstance(obj, str):
+            raise TypeError("'robot' and 'object' must be names")
+        task = doc.get("task") or {}
+        if not isinstance(task, dict):
+            raise TypeError("'task' must be a table")
+        backend = run.get("sim") or task.get("backend") or "pybullet"
+        if not isinstance(backend, str):
+            raise TypeError("'sim' must be a backend name")
+    except FileNotFoundError:
+        raise E2RError(f"{cfg} is missing: {d} is not an e2r run directory") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise E2RError(f"{cfg} is corrupt ({type(exc).__name__}: {exc})") from None
+    return RunRecord(d, doc, robot, obj, backend, task)
+
+
+def recorded_task(run_dir: str | Path) -> dict:
+    """``config.json``'s task description, ``{}`` when there is none to compare with (no or an
+    unreadable file: the caller reports those)."""
+    try:
+        task = json.loads((Path(run_dir) / "config.json").read_text()).get("task") or {}
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        return {}
+    return task if isinstance(task, dict) else {}
+
+
+def check_same_system(run_dir: str | Path, then: dict, now: dict, fix: str) -> None:
+    """E2RError unless the task described by ``then`` (recorded in ``run_dir``) and ``now`` (a
+    ``GraspTask.describe()``) simulate the same system: the same backend, backend version, e2r
+    physics revision and assets digest. ``fix``: the way out named last in the message (e.g.
+    ``"start a new run in another DIR"``). A run recorded before a field existed: a missing physics
+    revision is revision 1; a missing version or digest is not checked."""
+    if not then:
+        return
+    d = Path(run_dir)
+    b_then, b_now = then.get("backend", "pybullet"), now["backend"]
+    if b_then != b_now:
+        raise E2RError(f"{d} was run with the {b_then} backend and this is {b_now}: results of two simulators are "
+                       f"never mixed; use --sim {b_then}, or {fix}")
+    v_then, v_now = then.get("backend_version"), now["backend_version"]
+    if v_then is not None and v_then != v_now:
+        raise E2RError(f"{d} was run with {v_then} and this is {v_now}; install {v_then.replace(' ', '==')} "
+                       f"to continue it, or {fix}")
+    r_then, r_now = then.get("physics_revision", 1), now["physics_revision"]
+    if r_then != r_now:
+        raise E2RError(f"{d} was run at e2r physics revision {r_then} of {b_now} and this e2r simulates revision "
+                       f"{r_now} (a deliberate change of the simulated system): results would mix two simulated "
+                       f"systems; {fix}, or continue it with the e2r release that made it")
+    g_then, g_now = then.get("assets_digest"), now["assets_digest"]
+    if g_then is not None and g_then != g_now:
+        robot = now.get("robot", {}).get("name", "the robot")
+        obj = now.get("object", {}).get("name", "the object")
+        raise E2RError(f"{d} was run with assets digest {g_then} but {robot} + {obj} load model files with digest "
+                       f"{g_now} now (a model or mesh changed): results would mix two geometries; {fix}")
