@@ -284,6 +284,17 @@ def _summaries(trials: np.ndarray) -> dict[str, np.ndarray]:
     return {"k": k, "n": n, "score": score, "lo": lo, "hi": hi}
 
 
+def draw_keys(rep) -> np.ndarray:
+    """(n,) int64: the key of each repertoire row's perturbation draws, its row in the repertoire
+    of the run that found it. A selection (``e2r select``) records its rows' keys as
+    ``source_rows`` so that its grasps draw what they drew in their run: scores made before and
+    after a selection can be extended and compared trial by trial."""
+    keys = rep.meta.get("source_rows")
+    if keys is not None and len(keys) == len(rep):
+        return np.asarray(keys, np.int64)
+    return np.arange(len(rep), dtype=np.int64)
+
+
 def _osdr_weighted(trials: np.ndarray, settings: Settings, robot, seed: int, grasps: np.ndarray) -> np.ndarray:
     """The authors' OSDR value: sum over successful trials of the offset's norm (m)."""
     out = np.zeros(len(grasps))
@@ -445,6 +456,7 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     jobs = [(c, i, t) for i in range(len(grasps)) for c in crits for t in range(want[c]) if matrices[c][i, t] < 0]
     genomes = np.asarray(rep.genome, np.float64)
     d = genomes.shape[1]
+    keys = draw_keys(rep)
     rtask = RobustnessTask(task, s, int(seed))
     t0, cpu0 = time.perf_counter(), time.process_time()
     done = 0
@@ -458,7 +470,7 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
             rows = np.zeros((len(part), d + 3))
             for j, (c, i, t) in enumerate(part):
                 rows[j, :d] = genomes[grasps[i]]
-                rows[j, d:] = (CRITERION_ID[c], grasps[i], t)
+                rows[j, d:] = (CRITERION_ID[c], keys[grasps[i]], t)
             out = ex.evaluate(rows)
             for j, (c, i, t) in enumerate(part):
                 matrices[c][i, t] = verdict(c, bool(out.success[j]), int(out.post_hold[j]))
@@ -473,7 +485,7 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
             ex.close()
         if progress and jobs:
             print(file=sys.stderr)
-    _save(run_dir, grasps, matrices, meta, _extra(matrices, s, task.robot, seed, grasps))
+    _save(run_dir, grasps, matrices, meta, _extra(matrices, s, task.robot, seed, keys[grasps]))
     wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
     doc = json.loads(_paths(run_dir)[1].read_text())
     return {"out": str(_paths(run_dir)[0]), "trials_run_now": done, "trials_pending": len(jobs) - done,
@@ -569,7 +581,8 @@ def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float |
     if dest.exists() and any(dest.iterdir()) and not (dest / "selection.json").exists() and not force:
         raise E2RError(f"{dest} exists and is not an e2r selection; pick another --out or pass --force")
     dest.mkdir(parents=True, exist_ok=True)
-    save_arrays(dest, subset_arrays(rep.arrays, picked), {**rep.meta, "selected_from": str(src.resolve())})
+    save_arrays(dest, subset_arrays(rep.arrays, picked), {**rep.meta, "selected_from": str(src.resolve()),
+                                                           "source_rows": draw_keys(rep)[picked].tolist()})
     for name in ("config.json", "summary.json"):
         if (src / name).exists():
             doc = json.loads((src / name).read_text())

@@ -76,6 +76,10 @@ def test_bit_identical_across_workers_and_resume(tmp_path, claw_task, grasps):
     procs = tmp_path / "procs"
     shutil.copytree(serial, procs)
     robustness(procs, executor="process", workers=2, force=True, **kw)
+    dasked = tmp_path / "dask"
+    shutil.copytree(serial, dasked)
+    pytest.importorskip("distributed")
+    robustness(dasked, executor="dask", workers=2, force=True, **kw)
     resumed = _run_dir(tmp_path / "resumed", claw_task, grasps)
     first = robustness(resumed, batch=2, max_batches=1, **kw)
     assert first["trials_run_now"] == 2 and first["trials_pending"] == 4
@@ -84,7 +88,7 @@ def test_bit_identical_across_workers_and_resume(tmp_path, claw_task, grasps):
     again = robustness(resumed, **kw)
     assert again["trials_run_now"] == 4
     ref = load_repertoire(serial).robustness
-    for other in (procs, resumed):
+    for other in (procs, dasked, resumed):
         rb = load_repertoire(other).robustness
         assert sorted(rb.arrays) == sorted(ref.arrays)
         for key, v in ref.arrays.items():
@@ -98,3 +102,25 @@ def test_bit_identical_across_workers_and_resume(tmp_path, claw_task, grasps):
 
     with pytest.raises(E2RError, match="another seed"):
         robustness(serial, criteria="mdr", trials="mdr=2", seed=5)
+
+
+def test_a_selection_draws_what_its_grasps_drew_in_their_run(tmp_path, claw_task, grasps):
+    """Extending the scores of a selection (whose rows are renumbered) gives the trials the source
+    run gives: draws are keyed by the grasp's row in the run that found it (``source_rows``)."""
+    from e2r.robustness import select
+
+    g, out = grasps
+    src = _run_dir(tmp_path / "src", claw_task, (g[::-1], out[::-1]))  # the robust grasp in row 1
+    robustness(src, criteria="osdr", trials="osdr=1", seed=2)
+    sel = select(src, 1, "one", min_robustness=0.5, criterion="osdr")
+    row = sel["indices"][0]
+    assert row == 1  # the robust grasp, now row 0 of the selection
+    picked = load_repertoire(src / "one")
+    assert picked.meta["source_rows"] == [row]
+    robustness(src / "one", criteria="osdr", trials="osdr=3", seed=2)  # 2 new trials on the renumbered row 0
+    robustness(src, criteria="osdr", trials="osdr=3", seed=2)
+    a, b = load_repertoire(src / "one").robustness, load_repertoire(src).robustness
+    assert a["osdr_trials"].shape == (1, 3) and (a["osdr_trials"] >= 0).all()
+    assert np.array_equal(a["osdr_trials"][0], b["osdr_trials"][row])
+    # the same offsets were drawn: the authors' weighted OSDR (sum of the passed trials' offset norms) agrees
+    assert a["osdr_k"][0] > 0 and a["osdr_weighted"][0] == b["osdr_weighted"][row]
