@@ -286,13 +286,17 @@ def test_plot_bad_dir(tmp_path):
         report.plot(tmp_path / "nope")
 
 
-def _write_scores(d, scores, criterion="mdr", trials=10):
-    """A robustness file for the run in ``d``: success ``i`` passes ``scores[i] * trials`` of its trials."""
+def _write_scores(d, scores, criterion="mdr", trials=10, opened=None):
+    """A robustness file for the run in ``d``: success ``i`` passes ``scores[i] * trials`` of its trials;
+    ``opened``: the ``open`` verdict of each success (1 squeeze, 0 hook or support, -1 not run)."""
     from e2r.robustness import _save
 
     k = np.round(np.asarray(scores, float) * trials).astype(int)
     m = np.array([[1] * ki + [0] * (trials - ki) for ki in k], np.int8).reshape(len(k), trials)
-    _save(d, np.arange(len(k)), {criterion: m}, {"format": "e2r.robustness/1", "trials": {criterion: trials}}, {})
+    crit, n = {criterion: m}, {criterion: trials}
+    if opened is not None:
+        crit["open"], n["open"] = np.asarray(opened, np.int8).reshape(-1, 1), 1
+    _save(d, np.arange(len(k)), crit, {"format": "e2r.robustness/1", "trials": n}, {})
 
 
 def test_robustness_in_report(tmp_path):
@@ -304,7 +308,7 @@ def test_robustness_in_report(tmp_path):
             d = run_dir(tmp_path, ROBOT, OBJ, algo, s)
             write_run(d, algo, s, succ(s))
             if (algo, s) in scores:
-                _write_scores(d, scores[(algo, s)])
+                _write_scores(d, scores[(algo, s)], opened=[1, 0, 1, -1] if (algo, s) == ("e2r", 0) else None)
     files = report.write_report(tmp_path, geometry=GEOM)
     assert f"fig5_robustness_{ROBOT}.png" in {p.name for p in files}
     doc = json.loads((tmp_path / "report.json").read_text())
@@ -313,11 +317,14 @@ def test_robustness_in_report(tmp_path):
     assert r0["robust_share"] == 0.75 and r0["robust_mean"] == pytest.approx(0.7)
     assert r0["robust_diverse"] == 3  # e2r success i first touches voxel (i, 0, 0): 3 robust ones, 3 voxels
     assert r1["robust_share"] == pytest.approx(4 / 6)
+    assert (r0["squeeze_scored"], r0["squeeze_share"]) == (3, pytest.approx(2 / 3))  # the -1 was not run
+    assert r1["squeeze_scored"] is None
     rb = cell(doc, "e2r")["robustness"]
+    assert rb["squeeze_grasps"] == 3 and rb["squeeze"]["mean"] == pytest.approx(2 / 3)
     assert rb["n_runs"] == 2 and rb["grasps"] == 10 and rb["share"]["mean"] == pytest.approx((0.75 + 4 / 6) / 2)
     assert cell(doc, "random")["robustness"]["share"]["mean"] == 0.0  # its seed 0 has no success, no scores
     md = (tmp_path / "report.md").read_text()
     assert "### Robustness (e2r robustness)" in md and f"](fig5_robustness_{ROBOT}.png)" in md
-    assert "| pb_mug | E2R | mdr | 2 | 10 |" in md
+    assert "| pb_mug | E2R | mdr | 2 | 10 |" in md and "| 66.7 of 3 |" in md
     rows = list(csv.DictReader(open(tmp_path / "runs.csv")))
     assert {r["robust_count"] for r in rows if r["algo"] == "e2r"} == {"3", "4"}

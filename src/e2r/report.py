@@ -63,7 +63,8 @@ TEST_KEYS = ("repertoire_size", "ac", "gc")
 CSV_COLUMNS = ("robot", "object", "algo", "seed", "status", "reason", "budget", "rollouts", "repertoire_size",
                "success", "ac", "gc", "gc_fraction", "n_surface_voxels", "gc_off_surface", "first_success_rollouts",
                "excluded_after_budget", "logged_ac", "logged_gc", "logged_gc_fraction", "robust_criterion",
-               "robust_scored", "robust_mean", "robust_share", "robust_count", "robust_diverse", "wall_s", "dir")
+               "robust_scored", "robust_mean", "robust_share", "robust_count", "robust_diverse", "squeeze_scored",
+               "squeeze_share", "wall_s", "dir")
 REFERENCE = "e2r"
 
 
@@ -293,7 +294,8 @@ def evaluate_run(d: Path | str, geom: Geometry | Callable[[], Geometry], budget:
 
 ROBUSTNESS_CRITERIA = ("mdr", "osdr", "jsdr", "fdr")
 """The score the report uses: the first of these a run has (``e2r robustness``)."""
-ROBUSTNESS_KEYS = ("robust_criterion", "robust_scored", "robust_mean", "robust_share", "robust_count", "robust_diverse")
+ROBUSTNESS_KEYS = ("robust_criterion", "robust_scored", "robust_mean", "robust_share", "robust_count", "robust_diverse",
+                   "squeeze_scored", "squeeze_share")
 
 
 def _run_robustness(rep, keep: np.ndarray) -> tuple[dict, np.ndarray | None]:
@@ -301,20 +303,29 @@ def _run_robustness(rep, keep: np.ndarray) -> tuple[dict, np.ndarray | None]:
     ``robust_scored`` (grasps with a score), ``robust_mean``, ``robust_share`` (share of the scored
     grasps at or above :data:`e2r.robustness.ROBUST`), ``robust_count`` (how many) and
     ``robust_diverse`` (1 cm contact voxels of the robust grasps: robust grasps that touch the object
-    in different places), and the scores ``(m,)``; all None without a robustness file."""
+    in different places), ``squeeze_scored`` / ``squeeze_share`` (grasps with an ``open`` verdict,
+    and the share of them whose object fell when the gripper opened: squeeze grasps, not hooks or
+    supports), and the scores ``(m,)``; all None without a robustness file."""
     from e2r.robustness import ROBUST
 
     out: dict[str, Any] = {k: None for k in ROBUSTNESS_KEYS}
     rb = getattr(rep, "robustness", None)
     if rb is None:
         return out, None
+    if "open_trials" in rb.arrays:  # squeeze or not: trial 0 of ``open`` is the unperturbed grasp
+        first = np.full(len(keep), -1, np.int64)
+        first[rb.grasp_index] = np.asarray(rb.arrays["open_trials"])[:, 0]
+        seen = keep & (first >= 0)
+        out.update(squeeze_scored=int(seen.sum()),
+                   squeeze_share=float((first[seen] == 1).mean()) if seen.any() else None)
     crit = next((c for c in ROBUSTNESS_CRITERIA if f"{c}_score" in rb.arrays), None)
     if crit is None:
         return out, None
     score = rb.score(crit, len(keep))
     ok = keep & np.isfinite(score)
     if not ok.any():
-        return {**out, "robust_criterion": crit, "robust_scored": 0}, None
+        out.update(robust_criterion=crit, robust_scored=0)
+        return out, None
     robust = ok & (np.nan_to_num(score, nan=-1.0) >= ROBUST)
     cp = np.asarray(rep.contact_point, np.float64).reshape(-1, 3)[robust]
     out.update(robust_criterion=crit, robust_scored=int(ok.sum()), robust_mean=float(score[ok].mean()),
@@ -374,6 +385,12 @@ def aggregate(records: list[dict]) -> dict:
         "share": _mean_ci([r["robust_share"] for r in scored], (0.0, 1.0)),
         "count": _mean_ci([float(r["robust_count"]) for r in scored], (0.0, math.inf)),
         "diverse": _mean_ci([float(r["robust_diverse"]) for r in scored], (0.0, math.inf))}
+    opened = [r for r in ok if r.get("squeeze_scored")]
+    if out["robustness"] is not None or opened:
+        out["robustness"] = {**(out["robustness"] or {"criterion": None, "n_runs": 0, "grasps": 0, "mean": None,
+                                                      "share": None, "count": None, "diverse": None}),
+                             "squeeze_grasps": sum(r["squeeze_scored"] for r in opened),
+                             "squeeze": _mean_ci([r["squeeze_share"] for r in opened], (0.0, 1.0))}
     return out
 
 
@@ -755,15 +772,19 @@ def _markdown(out: Path, c: Campaign, data: _Data, cells: list[dict], tests: lis
                       "Per-grasp score = share of perturbed re-evaluations that still succeed (criterion named; mdr: "
                       "object pose, arm-target noise and friction together). Mean over the scored runs [95 % "
                       "Student-t]; robust = score >= 0.8; robust & diverse = 1 cm contact voxels of the robust "
-                      "grasps (robust grasps that touch the object in different places).", "",
+                      "grasps (robust grasps that touch the object in different places); squeeze = share of the grasps "
+                      "with an `open` verdict whose object fell when the gripper opened (the rest are hooks or "
+                      "supports).", "",
                       "| object | algorithm | criterion | runs scored | grasps scored | mean score | share >= 0.8 "
-                      "| robust grasps | robust & diverse (voxels) |",
-                      "|---|---|---|---|---|---|---|---|---|"]
+                      "| robust grasps | robust & diverse (voxels) | squeeze grasps (%) |",
+                      "|---|---|---|---|---|---|---|---|---|---|"]
             for cell in rcells:
                 rb = cell["robustness"]
-                lines.append(f"| {cell['object']} | {_label(cell['algo'])} | {rb['criterion']} | {rb['n_runs']} | "
-                             f"{rb['grasps']} | {_ci(rb['mean'], 2)} | {_ci(rb['share'], 1, 100)} % | "
-                             f"{_ci(rb['count'], 1)} | {_ci(rb['diverse'], 1)} |")
+                share = _ci(rb["share"], 1, 100)
+                squeeze = "n/a" if not rb.get("squeeze_grasps") else f"{_ci(rb['squeeze'], 1, 100)} of {rb['squeeze_grasps']}"
+                lines.append(f"| {cell['object']} | {_label(cell['algo'])} | {rb['criterion'] or 'n/a'} | {rb['n_runs']} | "
+                             f"{rb['grasps']} | {_ci(rb['mean'], 2)} | {share + ' %' if share != 'n/a' else share} | "
+                             f"{_ci(rb['count'], 1)} | {_ci(rb['diverse'], 1)} | {squeeze} |")
             lines.append("")
             if figs is not None and f"fig5/{robot}" in figs:
                 lines += [f"![Robustness, {robot}: per-grasp scores by algorithm]({names[f'fig5/{robot}']})", ""]
