@@ -219,7 +219,7 @@ def test_missing_runs_and_task_geometry(tmp_path):
     write_run(run_dir(out, ROBOT, OBJ, "random", 0), "random", 0, [])
     write_run(run_dir(out, ROBOT, OBJ, "random", 1), "random", 1, [], finished=False)  # unfinished; e2r s1 absent
     files = report.write_report(out, figures=False)
-    assert [p.name for p in files] == ["report.md", "report.json", "runs.csv"]
+    assert [p.name for p in files] == ["report.md", "report.json", "runs.csv", "figure_data.npz"]
     doc = json.loads((out / "report.json").read_text())
     status = {(r["algo"], r["seed"]): r["status"] for r in doc["runs"]}
     assert status == {("e2r", 0): "ok", ("e2r", 1): "missing", ("random", 0): "ok", ("random", 1): "missing"}
@@ -243,7 +243,7 @@ def test_without_matplotlib(tmp_path, monkeypatch):
     write_run(run_dir(out, ROBOT, OBJ, "random", 0), "random", 0, random_successes(1))
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     files = report.write_report(out, geometry=GEOM)
-    assert [p.name for p in files] == ["report.md", "report.json", "runs.csv"]
+    assert [p.name for p in files] == ["report.md", "report.json", "runs.csv", "figure_data.npz"]
     assert "matplotlib is not installed" in (out / "report.md").read_text()
     with pytest.raises(E2RError, match="matplotlib"):
         report.plot(out, geometry=GEOM)
@@ -328,3 +328,33 @@ def test_robustness_in_report(tmp_path):
     assert "| pb_mug | E2R | mdr | 2 | 10 |" in md and "| 66.7 of 3 |" in md
     rows = list(csv.DictReader(open(tmp_path / "runs.csv")))
     assert {r["robust_count"] for r in rows if r["algo"] == "e2r"} == {"3", "4"}
+
+
+def test_a_report_folder_without_its_runs_redraws_the_same_figures(tmp_path):
+    """report.json + figure_data.npz are enough to redraw Figs. 1, 3, 4 and 5 (a committed report)."""
+    import shutil
+
+    c = Campaign(robots=[ROBOT], objects=[OBJ], algos=["e2r", "random"], seeds=[0, 1], budget=BUDGET)
+    camp = tmp_path / "campaign"
+    camp.mkdir()
+    (camp / "campaign.json").write_text(json.dumps(c.to_dict()))
+    for algo, succ in (("e2r", e2r_successes), ("random", random_successes)):
+        for s in c.seeds:
+            d = run_dir(camp, ROBOT, OBJ, algo, s)
+            write_run(d, algo, s, succ(s))
+            if algo == "e2r":
+                _write_scores(d, [0.9] * len(succ(s)))
+    files = report.write_report(camp, geometry=GEOM)
+    figs = sorted(p.name for p in files if p.suffix == ".png")
+    assert f"fig5_robustness_{ROBOT}.png" in figs and f"fig1_paths_{ROBOT}_{OBJ}.png" in figs
+    kept = tmp_path / "committed"
+    kept.mkdir()
+    for name in ("report.json", report.FIGURE_DATA):
+        shutil.copy(camp / name, kept / name)
+    redrawn = report.plot(kept, geometry=GEOM)
+    assert sorted(p.name for p in redrawn) == figs
+    for name in figs:
+        assert (kept / name).read_bytes() == (camp / name).read_bytes(), name
+    (kept / report.FIGURE_DATA).write_bytes(b"not a zip")
+    with pytest.raises(E2RError, match="the report in .* is corrupt"):
+        report.plot(kept, geometry=GEOM)

@@ -612,19 +612,37 @@ def fig_names(c: Campaign) -> dict[str, str]:
     return out
 
 
-def write_figures(out: Path, c: Campaign, data: _Data) -> dict[str, Path]:
-    """Fig. 1, 3 and 4 of campaign ``c`` into ``out``; returns the written files by key (see :func:`fig_names`)."""
-    names = fig_names(c)
+def pooled_paths(c: Campaign, data: _Data) -> dict[tuple[str, str, str], list[np.ndarray]]:
+    """The Fig. 1 paths of every (robot, object, algorithm): a uniform sample of up to
+    :data:`N_PATHS` of the successes pooled over the finished seeds (seeded per robot and object)."""
     ok = {(r["robot"], r["object"], r["algo"], r["seed"]): r for r in data.runs if r["status"] == "ok"}
-    written: dict[str, Path] = {}
+    out = {}
     for robot in c.robots:
-        tables: dict[str, dict[str, dict]] = {}
         for oi, obj in enumerate(c.objects):
-            paths, curves, table = {}, {}, {}
             rng = np.random.default_rng([c.robots.index(robot), oi])
             for algo in c.algos:
                 keys = [(robot, obj, algo, s) for s in c.seeds if (robot, obj, algo, s) in ok]
-                paths[algo] = _pooled_paths([(ok[k]["repertoire_size"], data.extras[k]["paths"]) for k in keys], rng)
+                out[(robot, obj, algo)] = _pooled_paths([(ok[k]["repertoire_size"], data.extras[k]["paths"])
+                                                         for k in keys], rng)
+    return out
+
+
+def write_figures(out: Path, c: Campaign, data: _Data,
+                  pooled: dict[tuple[str, str, str], list[np.ndarray]] | None = None) -> dict[str, Path]:
+    """Fig. 1, 3, 4 (and 5 with robustness scores) of campaign ``c`` into ``out``; returns the
+    written files by key (see :func:`fig_names`). ``pooled``: the Fig. 1 paths
+    (:func:`pooled_paths`, computed when None)."""
+    names = fig_names(c)
+    ok = {(r["robot"], r["object"], r["algo"], r["seed"]): r for r in data.runs if r["status"] == "ok"}
+    pooled = pooled_paths(c, data) if pooled is None else pooled
+    written: dict[str, Path] = {}
+    for robot in c.robots:
+        tables: dict[str, dict[str, dict]] = {}
+        for obj in c.objects:
+            paths, curves, table = {}, {}, {}
+            for algo in c.algos:
+                keys = [(robot, obj, algo, s) for s in c.seeds if (robot, obj, algo, s) in ok]
+                paths[algo] = pooled.get((robot, obj, algo), [])
                 curves[algo] = [data.extras[k]["curve"] for k in keys]
                 if keys:
                     table[algo] = {"success_runs": sum(ok[k]["success"] for k in keys), "n_runs": len(keys),
@@ -655,6 +673,60 @@ def write_figures(out: Path, c: Campaign, data: _Data) -> dict[str, Path]:
         if fig is not None:
             written[f"fig5/{robot}"] = _save(fig, out / names[f"fig5/{robot}"])
     return written
+
+
+FIGURE_DATA = "figure_data.npz"
+"""Beside report.json: what the figures draw that report.json does not hold (the Fig. 1 paths and
+the per-grasp robustness scores), so that ``e2r plot`` redraws every figure of a report folder
+without its runs (e.g. a report committed without its repertoires)."""
+
+
+def _save_figure_data(path: Path, data: _Data, pooled: dict[tuple[str, str, str], list[np.ndarray]]) -> None:
+    arrays: dict[str, np.ndarray] = {}
+    for (robot, obj, algo), paths in pooled.items():
+        key = f"{robot}|{obj}|{algo}"
+        arrays[f"paths|{key}"] = (np.concatenate(paths).astype(np.float32) if paths else np.zeros((0, 3), np.float32))
+        arrays[f"offsets|{key}"] = np.concatenate([[0], np.cumsum([len(p) for p in paths])]).astype(np.int64)
+    for (robot, obj, algo, seed), extra in data.extras.items():
+        if extra.get("robustness") is not None:
+            arrays[f"scores|{robot}|{obj}|{algo}|{seed}"] = np.asarray(extra["robustness"], np.float64)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def _data_from_report(d: Path, geometry: Mapping[tuple[str, str], Geometry] | None = None) -> tuple[Campaign, _Data, dict[tuple[str, str, str], list[np.ndarray]]]:
+    """The campaign, measurements and Fig. 1 paths of a report folder (report.json + figure_data.npz)."""
+    try:
+        doc = json.loads((d / "report.json").read_text())
+        cdoc = dict(doc["campaign"])
+        cdoc.pop("format", None)
+        c = Campaign(**cdoc)
+        with np.load(d / FIGURE_DATA, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        runs = doc["runs"]
+        grid = np.asarray(doc["settings"]["curve_checkpoints"], np.int64)
+    except FileNotFoundError as exc:
+        raise E2RError(f"{exc.filename} is missing: {d} is not a report folder of e2r compare") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, OSError) as exc:
+        raise E2RError(f"the report in {d} is corrupt ({type(exc).__name__}: {exc}); write it again with e2r compare "
+                       "in its campaign directory") from None
+    pooled = {}
+    for name, a in arrays.items():
+        kind, *key = name.split("|")
+        if kind == "paths":
+            off = arrays["offsets|" + "|".join(key)]
+            pooled[tuple(key)] = [a[off[i] : off[i + 1]] for i in range(len(off) - 1)]
+    extras = {}
+    for r in runs:
+        if r.get("status") != "ok":
+            continue
+        k = (r["robot"], r["object"], r["algo"], r["seed"])
+        curve = {name: np.asarray(v) for name, v in (r.get("curve") or {}).items()}
+        score = arrays.get(f"scores|{k[0]}|{k[1]}|{k[2]}|{k[3]}")
+        extras[k] = {"curve": curve, "paths": [], "robustness": score}
+    return c, _Data(runs, extras, grid, _Geometries(geometry)), pooled
 
 
 # ----------------------------------------------------------------------------------------------
@@ -838,9 +910,11 @@ def write_report(out: Path | str, campaign: Campaign | None = None, *,
     tests = significance(data.runs, c)
     notes = data.geometries.notes()
     figs: dict[str, Path] | None = None
+    pooled = pooled_paths(c, data)
+    _save_figure_data(out / FIGURE_DATA, data, pooled)
     if figures:
         if _have_matplotlib():
-            figs = write_figures(out, c, data)
+            figs = write_figures(out, c, data, pooled)
         else:
             log.warning('matplotlib is not installed: the report has no figures (pip install "e2r[viz]")')
             notes.append('No figures: matplotlib is not installed (pip install "e2r[viz]"), then run e2r plot on '
@@ -862,7 +936,7 @@ def write_report(out: Path | str, campaign: Campaign | None = None, *,
         "figures": sorted(p.name for p in (figs or {}).values()),
     }))
     _write_csv(out / "runs.csv", data.runs)
-    return [md, out / "report.json", out / "runs.csv", *(figs or {}).values()]
+    return [md, out / "report.json", out / "runs.csv", out / FIGURE_DATA, *(figs or {}).values()]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -890,14 +964,21 @@ def _plot_run(d: Path, geometry: Mapping[tuple[str, str], Geometry] | None) -> l
 
 
 def plot(dir: Path | str, *, geometry: Mapping[tuple[str, str], Geometry] | None = None) -> list[Path]:
-    """The figures of a campaign directory (has ``campaign.json``: those of :func:`write_report`)
-    or of a run directory (has ``summary.json``: ``fig1_paths.png`` and ``fig4_coverage.png``),
-    written into ``dir``. Returns the written files; raises E2RError for any other directory or
+    """The figures of a campaign directory (has ``campaign.json``: those of :func:`write_report`),
+    of a report folder without its runs (``report.json`` and ``figure_data.npz``, e.g. a committed
+    report: the same figures, redrawn from those two files) or of a run directory (has
+    ``summary.json``: ``fig1_paths.png`` and ``fig4_coverage.png``), written into ``dir``. Returns the written files; raises E2RError for any other directory or
     without matplotlib."""
     d = Path(dir)
     if not d.is_dir():
         raise E2RError(f"{d} does not exist or is not a directory; pass the --out of e2r run or e2r compare")
     is_campaign, is_run = (d / "campaign.json").is_file(), (d / "summary.json").is_file()
+    is_report = (d / "report.json").is_file() and (d / FIGURE_DATA).is_file() and not (d / "runs").is_dir()
+    if is_report:
+        if not _have_matplotlib():
+            raise E2RError('e2r plot needs matplotlib: pip install "e2r[viz]"')
+        c, data, pooled = _data_from_report(d, geometry)
+        return list(write_figures(d, c, data, pooled).values())
     if not (is_campaign or is_run):
         hint = " (an unfinished run? resume it with e2r run --resume first)" if (d / "config.json").exists() else ""
         raise E2RError(f"{d} is neither a campaign directory (campaign.json) nor a finished run directory "
