@@ -4,7 +4,7 @@
                                           [--trials 4] [--criteria mdr,osdr,shake] [--seed 0] [--sim pybullet]
 
 For every pair it takes up to ``--grasps`` stored successes of ``tests/fixtures/<robot>_grasps.npz``
-(scripted grasps, re-checked here), and times in this process, on CPU time (``time.process_time``,
+(``<robot>_grasps_mujoco.npz`` with ``--sim mujoco``; scripted grasps, re-checked here), and times in this process, on CPU time (``time.process_time``,
 so that the other loads of a shared machine count less): one nominal rollout per grasp, then
 ``--trials`` trials of every criterion per grasp, exactly as ``e2r robustness`` runs them
 (:class:`e2r.robustness.RobustnessTask`). It prints trials per CPU second per pair and criterion,
@@ -31,7 +31,8 @@ DEFAULT_PAIRS = "kuka_claw:pb_mug,kuka_claw:apple,baxter_2f:gelatin_box,kuka_all
 def measure(robot: str, obj: str, grasps: int, trials: int, criteria: list[str], seed: int,
             backend: str = "pybullet") -> dict:
     task = make_task(robot, obj, backend=backend)
-    with np.load(FIXTURES / f"{robot}_grasps.npz") as z:
+    fixture = f"{robot}_grasps.npz" if backend == "pybullet" else f"{robot}_grasps_{backend}.npz"
+    with np.load(FIXTURES / fixture) as z:  # the backend's own scripted successes
         g = z[f"{obj}_success"][:grasps]
     t0 = time.process_time()
     task.world  # build once

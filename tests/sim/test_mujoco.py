@@ -180,3 +180,122 @@ def test_stored_mujoco_grasps_replay(robot):
         assert out.success.all(), f"{robot} + {obj}"
         np.testing.assert_array_equal(out.t_touch, t_touch)
         task.close()
+
+
+def test_dask_local_cluster_is_bit_identical_to_serial(mj_claw):
+    """MuJoCo rollouts on a Dask local cluster (2 workers) are those of the serial executor, bit for bit."""
+    pytest.importorskip("dask.distributed")
+    import sys
+    from pathlib import Path
+
+    from e2r.executors import DaskExecutor, SerialExecutor
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from test_executors import assert_same
+
+    g = np.random.default_rng(11).uniform(-1, 1, (5, mj_claw.genome_dim))
+    serial = SerialExecutor(mj_claw).evaluate(g)
+    with DaskExecutor(mj_claw, workers=2, chunk_size=2) as ex:
+        out = ex.evaluate(g)
+    assert_same(serial, out)
+    assert out.valid.any()
+
+
+def test_e2r_resume_is_exact_on_mujoco(tmp_path):
+    """A MuJoCo run stopped after generation 0 and resumed in a new world ends as the uninterrupted one."""
+    import sys
+    from pathlib import Path
+
+    from e2r.run import RunConfig, run
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from test_run_resume import assert_same_run
+
+    cfg = RunConfig(algo="e2r", budget=4 + 4 * 2, seed=0, sim="mujoco", params={"mu": 4, "lambda_": 4})
+    run(cfg, tmp_path / "full", progress=False, executor="serial")
+    run(cfg, tmp_path / "cut", progress=False, executor="serial", stop_after=1)
+    run(cfg, tmp_path / "cut", resume=True, progress=False, executor="serial")
+    assert_same_run(tmp_path / "full", tmp_path / "cut")
+    assert json.loads((tmp_path / "cut" / "config.json").read_text())["task"]["backend"] == "mujoco"
+
+
+def _mesh_object_pack(root, name: str, mesh: str) -> None:
+    """A user object pack ``name`` in ``root``/objects whose collision mesh is the file ``mesh``."""
+    pack = root / "objects" / name
+    pack.mkdir(parents=True)
+    (pack / f"{name}.urdf").write_text(
+        f'<robot name="{name}"><link name="b"><inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" '
+        f'izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><mesh filename="{mesh}"/></geometry>'
+        '</collision></link></robot>')
+    (pack / "object.toml").write_text(f'model = "{name}.urdf"\n')
+
+
+@pytest.mark.parametrize("case", ["missing", "suffix"])
+def test_a_pack_mujoco_cannot_build_is_one_cli_line(tmp_path, case):
+    """A missing collision mesh file, or one MuJoCo cannot read (.dae): exit status 2 and one line
+    naming the file and the fix, no traceback (e2r rollout --sim mujoco, a real subprocess)."""
+    import os
+    import subprocess
+    import sys
+
+    if case == "missing":
+        _mesh_object_pack(tmp_path, "lost", "gone.obj")
+        obj, want = "lost", ("gone.obj", "put the file there")
+    else:
+        _mesh_object_pack(tmp_path, "collada", "box.dae")
+        (tmp_path / "objects" / "collada" / "box.dae").write_text("<COLLADA/>\n")
+        obj, want = "collada", ("box.dae", "convert it to STL or OBJ")
+    env = dict(os.environ, E2R_ASSETS=str(tmp_path))
+    res = subprocess.run([sys.executable, "-m", "e2r.cli", "rollout", "--sim", "mujoco", "--object", obj, "--random", "1"],
+                         capture_output=True, text=True, env=env)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, res.stderr
+    assert all(w in res.stderr for w in want), res.stderr
+
+
+def _spin_after(world, axis: int, perturbation, steps: int = 3) -> float:
+    """|angular velocity| (rad/s, world frame) of the object ``steps`` physics steps after it is set
+    spinning at 3 rad/s about world axis ``axis`` in the restored, perturbed scene."""
+    world.reset(perturbation)
+    d, a, b = world.d, world._obj_dadr, world._obj_body
+    om = np.zeros(3)
+    om[axis] = 3.0
+    d.qvel[a + 3:a + 6] = d.xmat[b].reshape(3, 3).T @ om  # a free joint's angular velocity is in the body frame
+    world.step(steps)
+    return float(np.linalg.norm(d.xmat[b].reshape(3, 3) @ d.qvel[a + 3:a + 6]))
+
+
+def test_spinning_and_rolling_friction_perturbations_act_in_mujoco():
+    """condim 6: the pack's (PyBullet's) spinning and rolling coefficients are MuJoCo's torsional and
+    rolling friction; a Perturbation of them changes the physics (an apple set spinning about the
+    vertical, or rolling about a horizontal axis, on the table stops sooner), is recorded in the
+    outcome, and the next restore puts the pack's values back."""
+    import dataclasses
+
+    from e2r import make_task
+    from e2r.perturb import Perturbation
+    from e2r.physics.mujoco import SETTINGS, MuJoCoWorld
+
+    task = make_task("kuka_claw", "apple")
+    st = dataclasses.replace(SETTINGS, condim=6, spin_rolling="pack")
+    w = MuJoCoWorld(task.robot, task.object, task.sim, settings=st)
+    try:
+        nominal = w.m.geom_friction.copy()
+        assert w.object_dynamics()[2:] == (task.object.rolling_friction, task.object.spinning_friction)
+        low, high = (_spin_after(w, 2, Perturbation(spinning_friction=v)) for v in (0.0, 0.4))
+        assert high < 0.2 * low, (low, high)
+        assert w.object_dynamics()[3] == 0.4
+        low, high = (_spin_after(w, 0, Perturbation(rolling_friction=v), steps=12) for v in (0.0, 0.04))
+        assert high < 0.2 * low, (low, high)
+        assert w.object_dynamics()[2] == 0.04
+        w.restore()
+        np.testing.assert_array_equal(w.m.geom_friction, nominal)
+        g = np.random.default_rng(3).uniform(-1, 1, (2, task.genome_dim))
+        out = w.evaluate(g, perturbations=[Perturbation(rolling_friction=0.02, spinning_friction=0.2), None])
+        from e2r.perturb import RECORD_FIELDS
+
+        rec = dict(zip(RECORD_FIELDS, out.perturbation[0]))
+        assert (rec["rolling_friction"], rec["spinning_friction"]) == (0.02, 0.2)
+        assert np.isnan(out.perturbation[1]).all()
+    finally:
+        w.close()

@@ -60,10 +60,22 @@ class MuJoCoSettings:
     """Iterations of MuJoCo's no-slip post-processing of friction forces (0: off)."""
     tolerance: float = 1e-8
     condim: int = 4
-    """3: sliding friction only; 4: plus torsional friction (a single contact point then resists
-    spinning, as a PyBullet contact patch of several points does)."""
+    """Of the object's contacts (with the robot, the table, the floor): 3: sliding friction only;
+    4: plus torsional friction (a single contact point then resists spinning, as a PyBullet contact
+    patch of several points does); 6: plus rolling friction."""
+    spin_rolling: str = "fixed"
+    """Torsional and rolling coefficients of the object's contacts: "fixed": ``torsional_friction``
+    and ``rolling_friction`` on every contact of the object; "pack": PyBullet's combined
+    coefficients, the object's ``spinning_friction`` / ``rolling_friction`` times the other body's
+    lateral friction (Bullet's ``calculateCombinedSpinningFriction``; the robot's and the table's own
+    spinning and rolling friction are 0), times ``spin_rolling_scale``."""
     torsional_friction: float = 0.03
     """m: torsional friction coefficient of robot-object contacts (MuJoCo's unit: torque / normal force)."""
+    rolling_friction: float = 0.0
+    """m: rolling friction coefficient of robot-object contacts ("fixed", condim 6)."""
+    spin_rolling_scale: float = 1.0
+    contact_margin: float = 0.0
+    """m: MuJoCo margin of robot and object geoms (contacts act from this distance: an inflated hull)."""
     solref: tuple[float, float] = (0.02, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
     """Contacts with the robot (MuJoCo's defaults)."""
@@ -156,6 +168,37 @@ def read_obj_groups(path: Path) -> list[np.ndarray]:
                 groups[-1].add(i - 1 if i > 0 else len(verts) + i)
     v = np.array(verts, dtype=np.float64).reshape(-1, 3)
     return [v[sorted(g)] for g in groups if g]
+
+
+def check_collision_meshes(path: Path, what: str) -> None:
+    """Before PyBullet loads ``path`` (a URDF or SDF): every collision mesh file exists and is a
+    type MuJoCo reads (:data:`MESH_SUFFIXES`); else one AssetError naming the file and the fix."""
+    import xml.etree.ElementTree as ET
+
+    path = Path(path)
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return  # PyBullet's loader (e2r.assets.check_model) reports an unreadable model
+    for col in root.iter("collision"):
+        names = [m.get("filename") for m in col.iter("mesh") if m.get("filename")]
+        names += [(u.text or "").strip() for u in col.iter("uri")]
+        for name in names:
+            if not name or name.startswith(("model://", "package://", "http")):
+                continue
+            if path.suffix.lower() == ".sdf":  # PyBullet reads "/meshes/x" relative to the SDF
+                mesh = path.parent / name.lstrip("/")
+            else:
+                mesh = Path(name) if Path(name).is_absolute() else path.parent / name
+            if not mesh.is_file() and Path(name).is_file():
+                mesh = Path(name)
+            if not mesh.is_file():
+                raise AssetError(f"collision mesh file not found: {mesh} ({what}, {path}); put the file there or fix "
+                                 "the <mesh filename> of that model")
+            if mesh.suffix.lower() not in MESH_SUFFIXES:
+                raise AssetError(f"collision mesh {mesh} ({what}, {path}) is a {mesh.suffix or 'suffix-less'} file, which "
+                                 "the MuJoCo backend cannot read; convert it to STL or OBJ (e.g. with trimesh) and point "
+                                 "the model's <mesh filename> at it")
 
 
 def read_scene(robot: RobotSpec, obj: ObjectSpec, sim: SimConfig) -> SceneModel:
@@ -284,6 +327,7 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
     opt.noslip_iterations = st.noslip_iterations
     opt.tolerance = st.tolerance
     f_obj = model.obj.friction
+    spin_obj, roll_obj = obj.spinning_friction, obj.rolling_friction
     classes: dict[str, int] = {}
     touch = set(robot.touch_links)
     mesh_count = [0]
@@ -296,12 +340,11 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
         support = code in (TABLE, PLANE)
         g.solref = list(st.support_solref if support else st.solref)
         g.solimp = list(st.support_solimp if support else st.solimp)
-        g.margin = 0.0
+        g.margin = 0.0 if support else st.contact_margin
         # PyBullet multiplies the two bodies' friction coefficients; MuJoCo takes the geom of higher
         # priority: every geom but the object's has priority 1 and friction (own x object's)
         g.priority = 0 if code == OBJECT else 1
-        tors = st.torsional_friction if code != OBJECT else 0.0
-        g.friction = [friction * (1.0 if code == OBJECT else f_obj), tors, 0.0]
+        g.friction = _geom_friction(st, code, friction, f_obj, spin_obj, roll_obj)
         g.contype, g.conaffinity = (2, 3) if code == OBJECT else ((1, 2) if code & ROBOT else (2, 1))
         g.group = 3
         if shape.kind == "plane":
@@ -459,6 +502,18 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
     return spec, classes
 
 
+def _geom_friction(st: MuJoCoSettings, code: int, own: float, f_obj: float, spin_obj: float, roll_obj: float) -> list:
+    """MuJoCo friction (sliding, torsional, rolling) of a geom of class ``code`` whose own lateral
+    friction is ``own``, for an object of lateral / spinning / rolling friction ``f_obj`` / ``spin_obj``
+    / ``roll_obj``: the coefficients of its contacts with the object (the geom has the priority)."""
+    if code == OBJECT:
+        return [own, 0.0, 0.0]
+    if st.spin_rolling == "pack":
+        k = st.spin_rolling_scale * own
+        return [own * f_obj, k * spin_obj, k * roll_obj]
+    return [own * f_obj, st.torsional_friction, st.rolling_friction]
+
+
 def _compile(spec, where: str):
     try:
         return spec.compile()
@@ -481,6 +536,11 @@ class MuJoCoWorld(PhysicsWorld):
         super().__init__(robot, obj, sim)
         self.settings = st = settings or SETTINGS
         r = self.robot_spec
+        from e2r.specs import resolve_model
+
+        for what, path in ((f"robot {r.name!r}", resolve_model(r.root, r.model)),
+                           (f"object {obj.name!r}", resolve_model(obj.root, obj.model))):
+            check_collision_meshes(path, what)
         scene = read_scene(r, obj, self.sim)
         self.scene_model = scene
         spec, classes = build_spec(scene, r, obj, self.sim, st)
@@ -516,6 +576,13 @@ class MuJoCoWorld(PhysicsWorld):
         self._nominal = (m.body_mass[self._obj_body].copy(), m.body_inertia[self._obj_body].copy(),
                          m.geom_friction.copy(), m.dof_damping.copy())
         self._perturbed = False
+        # the object's coefficients as the pack gives them (PyBullet's), and each other geom's own
+        # lateral friction: a contact's coefficients are (own x the object's), see _geom_friction
+        self._obj_mu = (scene.obj.friction, float(obj.rolling_friction), float(obj.spinning_friction))
+        other = self._gcode != OBJECT
+        self._other = other
+        self._own_mu = np.where(other, m.geom_friction[:, 0] / max(scene.obj.friction, 1e-12), 0.0)
+        self._obj_mu_now = self._obj_mu
         # initial configuration
         for j, q in zip(r.arm_joints, r.initial_arm):
             d.qpos[qadr(j)] = q
@@ -576,6 +643,7 @@ class MuJoCoWorld(PhysicsWorld):
             m.body_inertia[self._obj_body] = inertia
             m.geom_friction[:] = fr
             m.dof_damping[:] = damp
+            self._obj_mu_now = self._obj_mu
             self._perturbed = False
         mujoco.mj_setState(m, d, self._state, self._spec_state)
         self._target[:self._n_arm] = self.robot_spec.initial_arm
@@ -659,11 +727,19 @@ class MuJoCoWorld(PhysicsWorld):
             d.qpos[a + 3:a + 7] = Rotation.from_euler("xyz", e).as_quat()[[3, 0, 1, 2]]
         if p.changes_dynamics:
             mass, inertia, fr, damp = self._nominal
-            if p.lateral_friction is not None:
-                f0 = fr[self._gcode == OBJECT, 0]
-                base = float(f0[0]) if len(f0) else 1.0
-                scale = float(p.lateral_friction) / base
-                m.geom_friction[:, 0] = fr[:, 0] * scale
+            st, other, own = self.settings, self._other, self._own_mu[self._other]
+            lat, roll, spin = (v if getattr(p, n) is None else float(getattr(p, n)) for v, n in
+                               zip(self._obj_mu, ("lateral_friction", "rolling_friction", "spinning_friction")))
+            if p.lateral_friction is not None:  # every contact of the object: own x the object's
+                m.geom_friction[other, 0] = own * lat
+            if st.spin_rolling == "pack":  # PyBullet's combined spinning / rolling coefficients
+                if p.spinning_friction is not None:
+                    m.geom_friction[other, 1] = st.spin_rolling_scale * own * spin
+                if p.rolling_friction is not None:
+                    m.geom_friction[other, 2] = st.spin_rolling_scale * own * roll
+            else:  # fixed torsional / rolling coefficients: the object's own are not used
+                roll = spin = float("nan")
+            self._obj_mu_now = (lat, roll, spin)
             if p.mass_scale is not None:
                 m.body_mass[self._obj_body] = mass * p.mass_scale
                 m.body_inertia[self._obj_body] = inertia * p.mass_scale
@@ -676,10 +752,14 @@ class MuJoCoWorld(PhysicsWorld):
                 d.qpos[qa] = q0 + dq
 
     def object_dynamics(self) -> tuple[float, float, float, float]:
-        m = self.m
-        f = m.geom_friction[self._gcode == OBJECT, 0]
-        mu = float(f[0]) if len(f) else float("nan")
-        return float(m.body_mass[self._obj_body]), mu, float("nan"), float("nan")
+        """The object's mass and its (PyBullet-sense) lateral, rolling and spinning coefficients in
+        force; rolling and spinning are NaN when the settings do not use them (``spin_rolling="fixed"``)."""
+        lat, roll, spin = self._obj_mu_now
+        if self.settings.spin_rolling != "pack" or self.settings.condim < 6:
+            roll = float("nan")
+        if self.settings.spin_rolling != "pack" or self.settings.condim < 4:
+            spin = float("nan")
+        return float(self.m.body_mass[self._obj_body]), float(lat), float(roll), float(spin)
 
     def step_with_object_force(self, force, n: int) -> None:
         d = self.d
