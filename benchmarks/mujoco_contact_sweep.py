@@ -7,7 +7,8 @@ For every robot x object pair (default: the 18 of the built-in packs) the candid
 scripted IK grasps of ``tests/fixtures/make_fixtures.py`` (``plans``: all of them, not stopping at
 the first successes; IK on the PyBullet model, computed once and cached in ``--cache``) plus the
 pair's stored PyBullet successes (``tests/fixtures/<robot>_grasps.npz``). For each named setting
-(``SETTINGS`` below: ``MuJoCoSettings`` keyword changes from the defaults of this revision) every
+(``SETTINGS`` below: ``MuJoCoSettings`` keyword changes from ``REV1``, the settings of physics
+revision 1; revision 2's defaults are ``noslip10_solref_0085_condim4_pack``) every
 candidate is rolled out on MuJoCo, and a candidate counts as held as ``make_fixtures.py grasps``
 counts it (success and lift > 5 cm). Printed per setting, as a Markdown row: pairs with at least
 one held candidate (the fixture goal: PyBullet has 17 / 18), held candidates in all, the pairs
@@ -30,9 +31,13 @@ sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
 ROBOTS = ("baxter_2f", "kuka_allegro", "kuka_claw")
 OBJECTS = ("apple", "chips_can", "gelatin_box", "mug", "power_drill", "pb_mug")
 
+REV1 = dict(condim=4, spin_rolling="fixed", torsional_friction=0.03, rolling_friction=0.0, noslip_iterations=0,
+            solref=(0.02, 1.0), solimp=(0.9, 0.95, 0.001, 0.5, 2.0), impratio=1.0, substeps=1, contact_margin=0.0)
+"""The MuJoCo settings of physics revision 1 (condim 4, torsional 0.03 m on every contact of the
+object, MuJoCo's default solref/solimp, no noslip): every named setting below changes these."""
+
 SETTINGS: dict[str, dict] = {
-    # revision 1 (condim 4, torsional 0.03 m on robot contacts, MuJoCo's default solref/solimp)
-    "rev1": dict(condim=4, spin_rolling="fixed", torsional_friction=0.03, rolling_friction=0.0),
+    "rev1": {},
     # condim 6 with PyBullet's combined spinning and rolling coefficients (the pack's, x the link's friction)
     "condim6_pack": dict(condim=6, spin_rolling="pack"),
     "condim6_pack_x3": dict(condim=6, spin_rolling="pack", spin_rolling_scale=3.0),
@@ -65,6 +70,10 @@ SETTINGS: dict[str, dict] = {
     "noslip10_solref_0085_solimp_hard": dict(noslip_iterations=10, solref=(0.0085, 1.0),
                                              solimp=(0.95, 0.99, 0.001, 0.5, 2.0)),
     "noslip10_solref_0085_tors01": dict(noslip_iterations=10, solref=(0.0085, 1.0), torsional_friction=0.1),
+    "noslip10_solref_0085_condim4_pack": dict(noslip_iterations=10, solref=(0.0085, 1.0), condim=4,
+                                              spin_rolling="pack"),
+    "noslip5_solref_0085": dict(noslip_iterations=5, solref=(0.0085, 1.0)),
+    "noslip10_solref_0085_tol1e-6": dict(noslip_iterations=10, solref=(0.0085, 1.0), tolerance=1e-6),
     "noslip20_impratio10_condim6_pack": dict(noslip_iterations=20, impratio=10.0, condim=6, spin_rolling="pack"),
 }
 
@@ -97,7 +106,7 @@ def run_setting(name: str, kw: dict, cands: dict[str, np.ndarray]) -> dict:
     from e2r import make_task
     from e2r.physics.mujoco import MuJoCoSettings, MuJoCoWorld
 
-    st = MuJoCoSettings(**kw)
+    st = MuJoCoSettings(**{**REV1, **kw})
     held, n_held, cpu, sim_s, failed = [], 0, 0.0, 0.0, []
     for key, g in cands.items():
         robot, obj = key.split(":")
@@ -151,7 +160,7 @@ def main() -> None:
     for name in names:
         r = run_setting(name, SETTINGS[name], cands)
         without = sorted(all_keys - set(r["held_pairs"]))
-        kw = ", ".join(f"{k}={v}" for k, v in r["kw"].items()) or "(defaults)"
+        kw = ", ".join(f"{k}={v}" for k, v in r["kw"].items()) or "(revision 1)"
         miss = ", ".join(without) + (("; not built: " + "; ".join(r["failed"])) if r["failed"] else "")
         print(f"| {name} | {kw} | {len(r['held_pairs'])} / {len(cands)} | {r['held']} / {r['n']} | {miss or '-'} | "
               f"{r['rate']:.1f} |", flush=True)

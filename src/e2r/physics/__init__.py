@@ -13,11 +13,13 @@ BACKENDS = ("pybullet", "mujoco")
 """Backend names, as for ``--sim`` and ``sim = ...`` in a run's TOML; the first is the default."""
 DEFAULT_BACKEND = BACKENDS[0]
 
-PHYSICS_REVISION: dict[str, int] = {"pybullet": 2, "mujoco": 1}
+PHYSICS_REVISION: dict[str, int] = {"pybullet": 2, "mujoco": 2}
 """Revision of e2r's own simulated system per backend (world building, reset, contact handling):
 bumped by every deliberate change that can alter an outcome, recorded in config.json and
 summary.json, and never mixed on resume. PyBullet 1: up to issue 13; 2: the reset's collision pass
 runs twice, so that no contact state of earlier rollouts survives (rare outcomes move by ~1e-7 m).
+MuJoCo 2: contact settings chosen by benchmarks/mujoco_contact_sweep.py (noslip 10 iterations,
+robot-contact solref 0.0085 s, the pack's spinning friction as torsional friction; docs/mujoco.md).
 A run directory without the field was made at revision 1."""
 
 

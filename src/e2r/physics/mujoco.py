@@ -56,14 +56,17 @@ class MuJoCoSettings:
     impratio: float = 1.0
     iterations: int = 50
     ls_iterations: int = 20
-    noslip_iterations: int = 0
-    """Iterations of MuJoCo's no-slip post-processing of friction forces (0: off)."""
+    noslip_iterations: int = 10
+    """Iterations of MuJoCo's no-slip post-processing of friction forces (0: off). Without it a small
+    object resting on or squeezed by a few contact points with torsional friction gets spurious spin
+    kicks (an apple at rest on the table: 5 rad/s out of nothing with a torsional coefficient of
+    0.03 m), which is how the claw lost its grasps in revision 1 (docs/mujoco.md)."""
     tolerance: float = 1e-8
     condim: int = 4
     """Of the object's contacts (with the robot, the table, the floor): 3: sliding friction only;
     4: plus torsional friction (a single contact point then resists spinning, as a PyBullet contact
     patch of several points does); 6: plus rolling friction."""
-    spin_rolling: str = "fixed"
+    spin_rolling: str = "pack"
     """Torsional and rolling coefficients of the object's contacts: "fixed": ``torsional_friction``
     and ``rolling_friction`` on every contact of the object; "pack": PyBullet's combined
     coefficients, the object's ``spinning_friction`` / ``rolling_friction`` times the other body's
@@ -76,9 +79,10 @@ class MuJoCoSettings:
     spin_rolling_scale: float = 1.0
     contact_margin: float = 0.0
     """m: MuJoCo margin of robot and object geoms (contacts act from this distance: an inflated hull)."""
-    solref: tuple[float, float] = (0.02, 1.0)
+    solref: tuple[float, float] = (0.0085, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
-    """Contacts with the robot (MuJoCo's defaults)."""
+    """Contacts with the robot: time constant just above MuJoCo's floor of 2 timesteps (softer, the
+    default 0.02 s, lets the Allegro palm sink into a pushed mug and shoot it away); MuJoCo's default solimp."""
     support_solref: tuple[float, float] = (0.01, 1.0)
     support_solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
     """Contacts of the table and the floor: stiffer, so that the 0.9 kg drill stands as in PyBullet."""
