@@ -122,7 +122,24 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
         shutil.rmtree(dest, ignore_errors=True)
         shutil.copytree(folder, dest)
         folder = dest
-    rep = decompose_pack(folder, args.max_pieces, threshold=args.threshold, seed=args.seed)
+    cup = None
+    if args.method == "cup":
+        cup = {}
+        for key, text, conv in (("sectors", args.sectors, int), ("z_cuts", args.z_cuts, float)):
+            if text is not None:
+                try:
+                    vals = tuple(conv(x) for x in text.split(",") if x.strip())
+                except ValueError:
+                    raise E2RError(f"--{key.replace('_', '-')} must be comma-separated numbers, got {text!r}") from None
+                cup[key] = vals[0] if key == "sectors" and len(vals) == 1 else vals
+        if args.handle_segments is not None:
+            cup["handle_segments"] = args.handle_segments
+        if args.handle_tolerance is not None:
+            cup["handle_tolerance"] = args.handle_tolerance / 1e3
+    elif any(x is not None for x in (args.sectors, args.z_cuts, args.handle_segments, args.handle_tolerance)):
+        raise E2RError("--sectors, --z-cuts, --handle-segments and --handle-tolerance are options of --method cup")
+    rep = decompose_pack(folder, args.max_pieces, threshold=args.threshold, seed=args.seed, method=args.method, cup=cup,
+                         inertia_axes=args.inertia_axes)
     print(f"wrote {folder}/collision.obj: {rep.pieces} convex pieces; error vs the visual mesh: mean "
           f"{rep.error.mean_mm:.2f} mm, max {rep.error.max_mm:.2f} mm (recorded in {folder}/collision.toml)")
     return 0
@@ -433,12 +450,27 @@ def build_parser() -> argparse.ArgumentParser:
                      help="convex decomposition: V-HACD (in pybullet, default) or CoACD (the decompose extra)")
     imp.add_argument("--max-pieces", type=int, default=None, help="CoACD: at most this many convex pieces (default 32)")
     imp.set_defaults(func=_cmd_import_object)
-    dec = asub.add_parser("decompose", help="re-derive an object pack's collision geometry from its visual mesh (CoACD)",
-                          description="CoACD with a fixed seed; writes collision.obj, the URDF's collision and inertial, "
-                                      "and collision.toml (piece count, error vs the visual mesh in mm).")
+    dec = asub.add_parser("decompose", help="re-derive an object pack's collision geometry from its visual mesh (CoACD, "
+                                            "or sectors for a cup)",
+                          description="CoACD with a fixed seed, or (--method cup) a deterministic cut of a cup-like mesh "
+                                      "into angular sectors per height band and handle wedges; writes collision.obj, the "
+                                      "URDF's collision and inertial, and collision.toml (piece count, error vs the visual "
+                                      "mesh in mm).")
     dec.add_argument("pack", metavar="PACK", help="an object pack folder, or an object name (then --out is needed "
                                                   "for a built-in one)")
-    dec.add_argument("--max-pieces", type=int, required=True, help="at most this many convex pieces (>= 1)")
+    dec.add_argument("--method", choices=("coacd", "cup"), default="coacd",
+                     help="coacd (default; needs --max-pieces) or cup: a body about a vertical axis with a handle")
+    dec.add_argument("--max-pieces", type=int, default=None, help="at most this many convex pieces (>= 1); required "
+                                                                 "for coacd, an upper bound checked for cup")
+    dec.add_argument("--sectors", default=None, help="cup: angular sectors, one count or one per height band, "
+                                                     "comma-separated (1: the band is one piece; default 8)")
+    dec.add_argument("--inertia-axes", choices=("principal", "object"), default="principal",
+                     help="the URDF's inertial frame: principal axes (default) or the object's axes (rpy 0, products "
+                          "of inertia dropped, as the shipped YCB packs)")
+    dec.add_argument("--z-cuts", default=None, help="cup: heights (mesh units, comma-separated) between the bands")
+    dec.add_argument("--handle-segments", type=int, default=None, help="cup: at most this many handle wedges (default 8)")
+    dec.add_argument("--handle-tolerance", type=float, default=None,
+                     help="cup: halve handle wedges until each is within this many mm of the mesh (default 3.5)")
     dec.add_argument("--threshold", type=float, default=0.05, help="CoACD concavity threshold, 0.01-1 (default 0.05)")
     dec.add_argument("--seed", type=int, default=0, help="CoACD's seed (default 0)")
     dec.add_argument("--out", default=None, help="copy the pack to OUT/objects/NAME first and decompose the copy")

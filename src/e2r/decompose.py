@@ -287,13 +287,20 @@ def _origin(el) -> tuple[np.ndarray, np.ndarray]:
     return xyz, rpy
 
 
-def decompose_pack(folder, max_pieces: int, threshold: float = 0.05, seed: int = DEFAULT_SEED,
-                   samples: int = DEFAULT_SAMPLES, preprocess_resolution: int = 50) -> DecomposeReport:
+def decompose_pack(folder, max_pieces: int | None, threshold: float = 0.05, seed: int = DEFAULT_SEED,
+                   samples: int = DEFAULT_SAMPLES, preprocess_resolution: int = 50, method: str = "coacd",
+                   cup: dict | None = None, inertia_axes: str = "principal") -> DecomposeReport:
     """Re-derive the collision geometry of the object pack in ``folder`` (``object.toml`` +
-    ``model.urdf``) from its visual mesh with CoACD (:func:`convex_decomposition`): writes
+    ``model.urdf``) from its visual mesh: with CoACD (``method="coacd"``,
+    :func:`convex_decomposition`, at most ``max_pieces``) or, for a cup-like object, by cutting it
+    into sectors, bands and handle wedges (``method="cup"``, :func:`cup_decomposition` with the
+    keyword arguments ``cup``; ``max_pieces``, if given, is an upper bound checked). Writes
     ``collision.obj`` (one ``o`` group per piece), points the URDF's ``<collision>`` at it with the
     visual's origin and scale, recomputes the inertial (uniform density over the pieces, the URDF's
-    mass kept) and writes the record ``collision.toml`` (settings, piece count, error in mm)."""
+    mass kept; ``inertia_axes="principal"``: the inertial frame on the principal axes, ``"object"``:
+    on the object's axes, rpy 0, products of inertia dropped, as the shipped YCB packs) and writes
+    the record ``collision.toml`` (settings, piece count, error in mm). Comments before the URDF's
+    root element (attribution) are kept."""
     import xml.etree.ElementTree as ET
     from pathlib import Path
 
@@ -317,13 +324,34 @@ def decompose_pack(folder, max_pieces: int, threshold: float = 0.05, seed: int =
         raise AssetError(f"{urdf}: visual mesh not found: {vpath}")
     scale = np.array([float(x) for x in vmesh.get("scale", "1 1 1").split()])
     verts, faces = read_mesh(vpath)
-    pieces = convex_decomposition(verts, faces, max_pieces, threshold=threshold, seed=seed,
-                                  preprocess_resolution=preprocess_resolution)
+    if method == "cup":
+        if max_pieces is not None and (isinstance(max_pieces, bool) or not isinstance(max_pieces, int) or max_pieces < 1):
+            raise AssetError(f"--max-pieces must be an integer >= 1, got {max_pieces!r}")
+        opts = dict(cup or {})
+        pieces, frame = cup_decomposition(verts, faces, **opts)
+        if max_pieces is not None and len(pieces) > max_pieces:
+            raise AssetError(f"the cup decomposition has {len(pieces)} pieces, more than --max-pieces {max_pieces}: use fewer "
+                             "--sectors or --handle-segments")
+        made = (f"e2r cup decomposition of {vpath.name} ({', '.join(f'{k} {v}' for k, v in _cup_settings(opts).items())})")
+        settings = "".join(f"{k} = {_toml_value(v)}\n" for k, v in _cup_settings(opts).items())
+        settings += (f"axis_xy = {_toml_value(list(frame.centre))}\nwall_radius = {frame.radius:.6g}\n"
+                     + (f"handle = {_toml_value(list(frame.handle))}  # azimuth rad, hole centre's distance from the axis, height\n"
+                        if frame.handle else ""))
+        head = f'decomposer = "cup"\nversion = "e2r.decompose.cup_decomposition"\nvisual = "{vmesh.get("filename")}"\n'
+    elif method == "coacd":
+        if max_pieces is None:
+            raise AssetError("--max-pieces is needed with CoACD")
+        pieces = convex_decomposition(verts, faces, max_pieces, threshold=threshold, seed=seed,
+                                      preprocess_resolution=preprocess_resolution)
+        version = coacd_version()
+        made = f"CoACD {version} of {vpath.name} (max_convex_hull {max_pieces}, threshold {threshold:g}, seed {seed})"
+        head = f'decomposer = "coacd"\nversion = "{version}"\nvisual = "{vmesh.get("filename")}"\n'
+        settings = f"max_pieces = {max_pieces}\nthreshold = {threshold!r}\nseed = {seed}\npreprocess_resolution = {preprocess_resolution}\n"
+    else:
+        raise AssetError(f"--method must be coacd or cup, got {method!r}")
     err = collision_error((verts * scale, faces), [p * scale for p in pieces], samples=samples, seed=seed)
-    version = coacd_version()
     write_pieces(folder / "collision.obj", pieces,
-                 f"{folder.name}: CoACD {version} of {vpath.name} (max_convex_hull {max_pieces}, threshold {threshold:g}, "
-                 f"seed {seed}), {len(pieces)} convex pieces (one 'o' group each); error vs the visual mesh: "
+                 f"{folder.name}: {made}, {len(pieces)} convex pieces (one 'o' group each); error vs the visual mesh: "
                  f"mean {err.mean_mm:.2f} mm, max {err.max_mm:.2f} mm")
     # <collision>: the new file, placed and scaled as the visual
     for col in link.findall("collision"):
@@ -340,23 +368,43 @@ def decompose_pack(folder, max_pieces: int, threshold: float = 0.05, seed: int =
     mass = float(mass_el.get("value"))
     rot = Rotation.from_euler("xyz", rpy).as_matrix()
     props = solid_properties([(p * scale) @ rot.T + xyz for p in pieces], mass)
-    moments, axes = principal_axes(props.inertia)
     inertial.clear()
-    inertial.append(ET.Comment(f" uniform density over the {len(pieces)} collision pieces (e2r assets decompose); "
-                               "inertial frame = principal axes at the centre of mass "))
-    ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.9g}" for v in props.com),
-                  rpy=" ".join(f"{v:.9g}" for v in Rotation.from_matrix(axes).as_euler("xyz")))
-    ET.SubElement(inertial, "mass", value=f"{mass:.9g}")
-    ET.SubElement(inertial, "inertia", ixx=f"{moments[0]:.9g}", ixy="0", ixz="0", iyy=f"{moments[1]:.9g}", iyz="0",
-                  izz=f"{moments[2]:.9g}")
+    if inertia_axes == "object":  # the object's axes (rpy 0), as the shipped YCB packs: products of inertia dropped
+        I = props.inertia
+        inertial.append(ET.Comment(
+            f" uniform density over the {len(pieces)} collision pieces (e2r assets decompose); about the centre of mass, "
+            "axes parallel to the object frame (rpy=0 keeps PyBullet's base/COM frame aligned with the object frame); "
+            f"products of inertia dropped: ixy={I[0, 1]:.4e} ixz={I[0, 2]:.4e} iyz={I[1, 2]:.4e} kg m^2 "))
+        ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.9g}" for v in props.com), rpy="0 0 0")
+        ET.SubElement(inertial, "mass", value=f"{mass:.9g}")
+        ET.SubElement(inertial, "inertia", ixx=f"{I[0, 0]:.9g}", ixy="0", ixz="0", iyy=f"{I[1, 1]:.9g}", iyz="0",
+                      izz=f"{I[2, 2]:.9g}")
+    elif inertia_axes == "principal":
+        moments, axes = principal_axes(props.inertia)
+        inertial.append(ET.Comment(f" uniform density over the {len(pieces)} collision pieces (e2r assets decompose); "
+                                   "inertial frame = principal axes at the centre of mass "))
+        ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.9g}" for v in props.com),
+                      rpy=" ".join(f"{v:.9g}" for v in Rotation.from_matrix(axes).as_euler("xyz")))
+        ET.SubElement(inertial, "mass", value=f"{mass:.9g}")
+        ET.SubElement(inertial, "inertia", ixx=f"{moments[0]:.9g}", ixy="0", ixz="0", iyy=f"{moments[1]:.9g}", iyz="0",
+                      izz=f"{moments[2]:.9g}")
+    else:
+        raise AssetError(f"--inertia-axes must be principal or object, got {inertia_axes!r}")
+    # comments on the inertia that the new one replaces
+    for el in list(link):
+        if callable(el.tag) and "nertia" in (el.text or ""):
+            link.remove(el)
     ET.indent(tree, "  ")
-    tree.write(urdf, encoding="unicode", xml_declaration=True)
+    original = urdf.read_text()
+    prolog = original[:original.find("<robot")] if "<robot" in original else ""
+    prolog = prolog[prolog.find("?>") + 2:] if "?>" in prolog else prolog
+    urdf.write_text('<?xml version="1.0"?>\n' + (prolog.strip() + "\n" if prolog.strip() else "")
+                    + ET.tostring(tree.getroot(), encoding="unicode") + "\n")
     (folder / RECORD_FILE).write_text(
         "# How collision.obj was made (e2r assets decompose) and its error against the visual mesh:\n"
         "# a sampled two-sided surface distance, millimetres (see e2r/decompose.py).\n"
-        f'decomposer = "coacd"\nversion = "{version}"\nvisual = "{vmesh.get("filename")}"\n'
-        f"max_pieces = {max_pieces}\nthreshold = {threshold!r}\nseed = {seed}\npreprocess_resolution = {preprocess_resolution}\n"
-        f"pieces = {len(pieces)}\nvolume_cm3 = {props.volume * 1e6:.3f}\n\n[error]\n"
+        + head + settings
+        + f"pieces = {len(pieces)}\nhull_vertices = {sum(len(hull(p)[0]) for p in pieces)}\nvolume_cm3 = {props.volume * 1e6:.3f}\n\n[error]\n"
         + err.toml_body())
     # the spec's description names the piece count
     import re
@@ -365,6 +413,27 @@ def decompose_pack(folder, max_pieces: int, threshold: float = 0.05, seed: int =
     text = re.sub(r"\d+ convex pieces?( \(a box\))?", f"{len(pieces)} convex piece{'s' if len(pieces) != 1 else ''}", text, count=1)
     (folder / OBJECT_FILE).write_text(text)
     return DecomposeReport(folder=folder, pieces=len(pieces), error=err, mass=mass, volume=props.volume)
+
+
+CUP_DEFAULTS = {"sectors": 8, "z_cuts": (), "handle_segments": 8, "handle_tolerance": 0.0035, "top_band": None,
+                "phase": 0.5, "handle_margin": 0.001, "overlap": 0.0005}
+"""The keyword arguments of :func:`cup_decomposition` and their defaults (recorded in collision.toml)."""
+
+
+def _cup_settings(opts: dict) -> dict:
+    unknown = set(opts) - set(CUP_DEFAULTS)
+    if unknown:
+        raise AssetError(f"unknown cup decomposition settings: {', '.join(sorted(unknown))}")
+    out = {**CUP_DEFAULTS, **opts}
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in out.items() if v is not None}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return f"{v:.6g}" if "e" not in f"{v:.6g}" and "." in f"{v:.6g}" else repr(v)
+    return repr(v) if not isinstance(v, str) else f'"{v}"'
 
 
 def _volume(points: np.ndarray) -> float:
@@ -433,3 +502,211 @@ def record_collision(folder, decomposer: str, note: str = "", samples: int = DEF
         + f'visual = "{vmesh.get("filename")}"\npieces = {len(pieces)}\n\n[error]\n'
         + err.toml_body())
     return err
+
+
+# ----------------------------------------------------------------------------------------------
+# cup: a deterministic decomposition for a cup-like object (a thin-walled body about a vertical
+# axis, open at the top, with an optional handle), derived from the visual mesh
+def clip_points(verts: np.ndarray, faces: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """The points (k, 3) whose convex hull is the hull of the part of the surface ``(verts, faces)``
+    inside the convex cell ``planes`` (p, 4), ``n . x + d <= 0`` inside: every triangle clipped to the
+    cell (Sutherland-Hodgman), its remaining corners. (0, 3) when nothing is inside."""
+    s = verts @ planes[:, :3].T + planes[:, 3]  # (v, p)
+    st = s[faces]  # (f, 3, p)
+    inside_all = (st <= 0).all(axis=(1, 2))
+    outside_one = (st > 0).all(axis=1).any(axis=1)
+    pts = [verts[np.unique(faces[inside_all])]]
+    for t in np.flatnonzero(~inside_all & ~outside_one):
+        poly = [verts[i] for i in faces[t]]
+        for n_d in planes:
+            if not poly:
+                break
+            out = []
+            for k in range(len(poly)):
+                a, b = poly[k], poly[(k + 1) % len(poly)]
+                sa, sb = a @ n_d[:3] + n_d[3], b @ n_d[:3] + n_d[3]
+                if sa <= 0:
+                    out.append(a)
+                if (sa <= 0) != (sb <= 0):
+                    out.append(a + (sa / (sa - sb)) * (b - a))
+            poly = out
+        if poly:
+            pts.append(np.array(poly))
+    return np.vstack(pts) if pts else np.zeros((0, 3))
+
+
+@dataclass(frozen=True)
+class CupFrame:
+    """What :func:`cup_decomposition` derived from the mesh (metres, the mesh's frame)."""
+
+    centre: tuple[float, float]
+    """The cup's vertical axis (x, y): a circle fit of the outer wall."""
+    radius: float
+    """Outer wall radius (median of the wall's outer points)."""
+    handle: tuple[float, float, float] | None
+    """(azimuth rad, hole centre's distance from the axis, hole centre's height); None: no handle."""
+    handle_cut: float
+    """The plane between cup and handle: distance from the axis along the handle's azimuth."""
+
+
+def cup_frame(verts: np.ndarray, wall: tuple[float, float] = (0.4, 0.8), handle_margin: float = 0.001) -> CupFrame:
+    """The cup's axis, outer radius and handle, from the vertices of the mesh: the axis and radius
+    by a circle fit (twice, dropping outliers such as the handle) of the vertices between the
+    ``wall`` fractions of the height; the handle as the vertices more than 25 % of the radius
+    outside the wall, its azimuth their circular mean, its hole centre the middle of the bounding
+    box of the mesh beyond the cut (within half a radius of the handle's plane); the cut
+    between cup and handle ``handle_margin`` outside the wall."""
+    z0, z1 = verts[:, 2].min(), verts[:, 2].max()
+    band = verts[(verts[:, 2] > z0 + wall[0] * (z1 - z0)) & (verts[:, 2] < z0 + wall[1] * (z1 - z0))]
+    if len(band) < 8:  # a coarse mesh with no vertex at mid height: every vertex
+        band = verts
+    keep = np.ones(len(band), bool)
+    for _ in range(3):
+        p = band[keep]
+        A = np.c_[2 * p[:, 0], 2 * p[:, 1], np.ones(len(p))]
+        cx, cy, c = np.linalg.lstsq(A, (p[:, :2] ** 2).sum(1), rcond=None)[0]
+        r_fit = np.sqrt(c + cx * cx + cy * cy)
+        r = np.hypot(band[:, 0] - cx, band[:, 1] - cy)
+        keep = np.abs(r - r_fit) < 0.1 * r_fit
+    r = np.hypot(band[:, 0] - cx, band[:, 1] - cy)
+    outer = r[keep & (r >= r_fit)]
+    radius = float(np.quantile(outer, 0.95)) if len(outer) else float(r_fit)
+    rv = np.hypot(verts[:, 0] - cx, verts[:, 1] - cy)
+    far = verts[rv > 1.25 * radius]
+    handle = None
+    if len(far) >= 8:
+        az = np.arctan2(far[:, 1] - cy, far[:, 0] - cx)
+        phi = float(np.arctan2(np.sin(az).mean(), np.cos(az).mean()))
+        u = np.array([np.cos(phi), np.sin(phi)])
+        hand = verts[((verts[:, :2] - [cx, cy]) @ u > radius + handle_margin)
+                     & (np.abs((verts[:, :2] - [cx, cy]) @ [-u[1], u[0]]) < 0.5 * radius)]
+        du = (hand[:, :2] - [cx, cy]) @ u
+        handle = (phi, float(du.min() + du.max()) / 2, float(hand[:, 2].min() + hand[:, 2].max()) / 2)
+    return CupFrame(centre=(float(cx), float(cy)), radius=radius, handle=handle, handle_cut=radius + handle_margin)
+
+
+def cup_decomposition(verts: np.ndarray, faces: np.ndarray, sectors: int | tuple[int, ...] = 8, z_cuts: tuple[float, ...] = (),
+                      handle_segments: int = 8, top_band: float | None = None, phase: float = 0.5,
+                      handle_margin: float = 0.001, overlap: float = 0.0005,
+                      handle_tolerance: float = 0.0035) -> tuple[list[np.ndarray], CupFrame]:
+    """Convex pieces (each (k, 3), the mesh's units) of a cup-like mesh, deterministic (no search):
+
+    * the cup's body is cut into horizontal bands at the heights ``z_cuts`` (mesh units) and each
+      band into ``sectors`` equal angular sectors about the cup's axis (:func:`cup_frame`; one
+      count for every band or one per band, 1: the band is one piece), the
+      sector boundaries at ``phase`` sector widths from the handle's azimuth (so that, at 0.5, the
+      handle's middle is in the middle of a sector); below the height ``top_band`` (None: the top
+      cut) the body is cut from the handle by the plane ``handle_cut`` outside the wall;
+    * the handle (beyond that plane, below ``top_band``) is cut into wedges about the axis through
+      its hole centre, perpendicular to the handle's plane: 4 equal ones (the first centred on the
+      handle's outer bar), then the wedge whose piece strays farthest from the mesh (its cut faces
+      left out, 2,000 sampled points) is halved, until every piece is within ``handle_tolerance``
+      (mesh units) or there are ``handle_segments`` wedges (1: the handle is one piece);
+    * each piece is the convex hull of the mesh inside its cell (:func:`clip_points`), the cell
+      widened by ``overlap`` (mesh units) across each of its cut planes (a wedge's sides turned out
+      by the angle that moves them by ``overlap`` at the wall, or at the handle's hole, so that its
+      apex stays on its axis), so that neighbouring pieces
+      overlap and a cut face lies inside the neighbour (it is no surface of the union; the error
+      metric, :func:`collision_error`, counts a face only where it is not strictly inside another piece).
+
+    A sector of angle ``t`` of a wall of inner radius ``r`` adds at most ``r (1 - cos(t / 2))`` of
+    material on its inner side (its chord); a band keeps the hull from bridging a change of the
+    wall's profile (a thick foot, a flaring rim). Cells with no volume are dropped."""
+    if isinstance(handle_segments, bool) or not isinstance(handle_segments, int) or handle_segments < 1:
+        raise AssetError(f"--handle-segments must be an integer >= 1, got {handle_segments!r}")
+    verts = np.asarray(verts, np.float64)
+    frame = cup_frame(verts, handle_margin=handle_margin)
+    cx, cy = frame.centre
+    z0, z1 = float(verts[:, 2].min()), float(verts[:, 2].max())
+    cuts = sorted(float(z) for z in z_cuts)
+    if any(not z0 < z < z1 for z in cuts):
+        raise AssetError(f"--z-cuts must lie inside the mesh's height ({z0:.4g} .. {z1:.4g}), got {list(z_cuts)}")
+    bounds = [z0 - 1.0] + cuts + [z1 + 1.0]
+    per_band = (sectors,) * (len(bounds) - 1) if isinstance(sectors, int) and not isinstance(sectors, bool) else tuple(sectors)
+    if len(per_band) != len(bounds) - 1 or any(isinstance(n, bool) or not isinstance(n, int) or n == 2 or n < 1
+                                                 for n in per_band):
+        raise AssetError(f"--sectors must be one integer or one per band ({len(bounds) - 1} band{'s' if len(bounds) > 2 else ''}), each 1 (the whole "
+                         f"band) or >= 3, got {sectors!r}")
+    top = cuts[-1] if top_band is None and cuts else (z1 + 1.0 if top_band is None else float(top_band))
+    phi = frame.handle[0] if frame.handle else 0.0
+    u = np.array([np.cos(phi), np.sin(phi), 0.0])
+    w = np.array([-u[1], u[0], 0.0])
+    c3 = np.array([cx, cy, 0.0])
+    cut_plane = np.r_[u, -(u @ c3) - frame.handle_cut]  # inside: the cup side
+
+    def half_plane_through_axis(angle: float, side: float) -> np.ndarray:
+        """The vertical plane through the axis at azimuth ``angle``; ``side`` +1 keeps the
+        counter-clockwise side."""
+        n = side * np.array([np.sin(angle), -np.cos(angle), 0.0])
+        return np.r_[n, -(n @ c3)]
+
+    pieces: list[np.ndarray] = []
+
+    def add(flat: list[np.ndarray], wedges: list[np.ndarray] = ()) -> None:
+        """The piece of the cell: the ``flat`` planes moved out by ``overlap``, the ``wedges``
+        (planes through an axis, already turned out by an angle) as given."""
+        pl = np.array(flat)
+        pl[:, 3] -= overlap  # n . x + d <= overlap: the cell widened
+        pts = clip_points(verts, faces, np.vstack([pl] + [np.array(wedges).reshape(-1, 4)]))
+        if len(pts) >= 4 and _volume(pts) > 1e-12:
+            pieces.append(hull(pts)[0])
+
+    turn = overlap / frame.radius  # a sector widened by ``overlap`` at the wall
+    for lo, hi, n_sec in zip(bounds[:-1], bounds[1:], per_band):
+        slab = [np.array([0, 0, -1.0, lo]), np.array([0, 0, 1.0, -hi])]
+        width = 2 * np.pi / n_sec
+        for j in range(n_sec):
+            a = phi + (j - phase) * width
+            sides = [half_plane_through_axis(a - turn, 1.0), half_plane_through_axis(a + width + turn, -1.0)] if n_sec > 1 else []
+            add(slab + ([cut_plane] if frame.handle and hi <= top + 1e-12 else []), sides)
+    if frame.handle:
+        _, hu, hz = frame.handle
+        hc = c3 + hu * u + np.array([0, 0, hz])
+        ez = np.array([0, 0, 1.0])
+        rest = [np.r_[-u, (u @ c3) + frame.handle_cut], np.array([0, 0, 1.0, -top])]
+
+        turn_h = overlap / max(hu - frame.handle_cut, overlap)
+
+        def wedge_planes(a0: float, a1: float) -> np.ndarray:
+            """The two planes (2, 4) of the wedge between the directions cos(a) u + sin(a) z
+            (a0 < a < a1) from the hole centre."""
+            n0 = np.sin(a0) * u - np.cos(a0) * ez  # n . (x - hc) <= 0 on the a > a0 side
+            n1 = np.cos(a1) * ez - np.sin(a1) * u
+            return np.array([np.r_[n0, -(n0 @ hc)], np.r_[n1, -(n1 @ hc)]])
+
+        def wedge(a0: float, a1: float) -> tuple[np.ndarray | None, tuple[float, float]]:
+            """The handle's piece between the directions a0 and a1, and the angles."""
+            pl = np.vstack([np.array(rest) - [0, 0, 0, overlap], wedge_planes(a0 - turn_h, a1 + turn_h)])
+            pts = clip_points(verts, faces, pl)
+            return (hull(pts)[0] if len(pts) >= 4 and _volume(pts) > 1e-12 else None), (a0, a1)
+
+        def wedge_error(piece: np.ndarray | None, angles: tuple[float, float]) -> float:
+            """Largest distance to the mesh of the piece's surface, its cut faces left out."""
+            if piece is None:
+                return 0.0
+            hv, hf, _ = hull(piece)
+            pts = sample_surface(hv, hf, 2000, np.random.default_rng(0))
+            pl = np.vstack([np.array(rest), wedge_planes(*angles)])
+            keep = np.all(pts @ pl[:, :3].T + pl[:, 3] < -1e-4, axis=1)  # strictly inside the cell: not a cut face
+            return float(surface_distance(pts[keep], verts, faces).max()) if keep.any() else 0.0
+
+        if handle_segments == 1:
+            pts = clip_points(verts, faces, np.array(rest) - np.array([0, 0, 0, overlap]))
+            if len(pts) >= 4 and _volume(pts) > 1e-12:
+                pieces.append(hull(pts)[0])
+        else:
+            k0 = min(4, handle_segments)
+            edges = [(j - 0.5) * 2 * np.pi / k0 for j in range(k0 + 1)]  # wedge 0 centred on the outer bar
+            parts = [wedge(a, b) for a, b in zip(edges[:-1], edges[1:])]
+            errs = [wedge_error(*pc) for pc in parts]
+            while len(edges) - 1 < handle_segments and max(errs) > handle_tolerance:
+                j = int(np.argmax(errs))  # the worst wedge is halved (ties: the first)
+                mid = (edges[j] + edges[j + 1]) / 2
+                edges.insert(j + 1, mid)
+                halves = [wedge(edges[j], mid), wedge(mid, edges[j + 2])]
+                parts[j:j + 1] = halves
+                errs[j:j + 1] = [wedge_error(*pc) for pc in halves]
+            pieces += [pc for pc, _ in parts if pc is not None]
+    if not pieces:
+        raise AssetError("the cup decomposition produced no convex piece; is the mesh a cup with a vertical axis?")
+    return pieces, frame
