@@ -113,11 +113,28 @@ def test_the_handle_hole_stays_open(mug_world):
 def test_the_pack_records_its_decomposition_and_error():
     rec = tomllib.loads((MUG / "collision.toml").read_text())
     text = (MUG / "collision.obj").read_text()
-    assert rec["pieces"] == text.count("\no ") + text.startswith("o ") == 57
+    assert rec["pieces"] == text.count("\no ") + text.startswith("o ")
     assert f"{rec['pieces']} convex pieces" in get_object("mug").description
-    # the V-HACD mug is within 2 mm on average but not within 5 mm everywhere (its cavity wall is
-    # up to 10 mm thicker than the scan): issue 11's bound is not met yet
-    assert rec["error"]["mean_mm"] <= 2.0 and rec["error"]["max_mm"] > 5.0
+    # issue 11's bound: within 2 mm on average and 5 mm everywhere, with fewer pieces than V-HACD's 57
+    assert rec["decomposer"] == "cup" and rec["pieces"] < 57
+    assert rec["error"]["mean_mm"] <= 2.0 and rec["error"]["max_mm"] <= 5.0
+
+
+def test_the_mug_pack_is_reproduced_by_its_recorded_settings(tmp_path):
+    """``e2r assets decompose mug --method cup`` with the settings in collision.toml writes the
+    shipped collision.obj and collision.toml again."""
+    from e2r.decompose import decompose_pack
+    import shutil
+
+    rec = tomllib.loads((MUG / "collision.toml").read_text())
+    folder = tmp_path / "objects" / "mug"
+    shutil.copytree(MUG, folder)
+    cup = {k: (tuple(rec[k]) if isinstance(rec[k], list) else rec[k])
+           for k in ("sectors", "z_cuts", "handle_segments", "handle_tolerance", "phase", "handle_margin", "overlap")}
+    decompose_pack(folder, None, method="cup", cup=cup, inertia_axes="object")
+    assert (folder / "collision.obj").read_text() == (MUG / "collision.obj").read_text()
+    assert (folder / "collision.toml").read_text() == (MUG / "collision.toml").read_text()
+    assert (folder / "model.urdf").read_text() == (MUG / "model.urdf").read_text()
 
 
 def test_every_builtin_ycb_pack_records_a_reproducible_error():
