@@ -299,3 +299,11 @@ def test_spinning_and_rolling_friction_perturbations_act_in_mujoco():
         assert np.isnan(out.perturbation[1]).all()
     finally:
         w.close()
+    # with fixed torsional / rolling coefficients the pack's are not used: recorded as NaN, perturbed or not
+    fixed = MuJoCoWorld(task.robot, task.object, task.sim, settings=dataclasses.replace(st, spin_rolling="fixed"))
+    try:
+        fixed.reset(Perturbation(lateral_friction=0.7, rolling_friction=0.02, spinning_friction=0.2))
+        mass, lat, roll, spin = fixed.object_dynamics()
+        assert lat == 0.7 and np.isnan(roll) and np.isnan(spin)
+    finally:
+        fixed.close()

@@ -741,9 +741,7 @@ class MuJoCoWorld(PhysicsWorld):
                     m.geom_friction[other, 1] = st.spin_rolling_scale * own * spin
                 if p.rolling_friction is not None:
                     m.geom_friction[other, 2] = st.spin_rolling_scale * own * roll
-            else:  # fixed torsional / rolling coefficients: the object's own are not used
-                roll = spin = float("nan")
-            self._obj_mu_now = (lat, roll, spin)
+            self._obj_mu_now = (lat, roll, spin)  # object_dynamics says which of them act
             if p.mass_scale is not None:
                 m.body_mass[self._obj_body] = mass * p.mass_scale
                 m.body_inertia[self._obj_body] = inertia * p.mass_scale
