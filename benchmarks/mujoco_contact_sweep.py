@@ -36,6 +36,9 @@ REV1 = dict(condim=4, spin_rolling="fixed", torsional_friction=0.03, rolling_fri
 """The MuJoCo settings of physics revision 1 (condim 4, torsional 0.03 m on every contact of the
 object, MuJoCo's default solref/solimp, no noslip): every named setting below changes these."""
 
+REV2 = dict(noslip_iterations=10, solref=(0.0085, 1.0), condim=4, spin_rolling="pack")
+"""Revision 2's changes from revision 1 (its defaults)."""
+
 SETTINGS: dict[str, dict] = {
     "rev1": {},
     # condim 6 with PyBullet's combined spinning and rolling coefficients (the pack's, x the link's friction)
@@ -75,6 +78,16 @@ SETTINGS: dict[str, dict] = {
     "noslip5_solref_0085": dict(noslip_iterations=5, solref=(0.0085, 1.0)),
     "noslip10_solref_0085_tol1e-6": dict(noslip_iterations=10, solref=(0.0085, 1.0), tolerance=1e-6),
     "noslip20_impratio10_condim6_pack": dict(noslip_iterations=20, impratio=10.0, condim=6, spin_rolling="pack"),
+    # revision 2 at coarser MuJoCo timesteps (stride: PyBullet steps of 1/240 s per MuJoCo step);
+    # MuJoCo keeps a solref time constant at >= 2 timesteps, so 0.0085 s acts as 2 x stride / 240 s
+    "rev2_stride2": dict(REV2, stride=2),
+    "rev2_stride2_noslip20": dict(REV2, stride=2, noslip_iterations=20),
+    "rev2_stride2_condim6_pack": dict(REV2, stride=2, condim=6),
+    "rev2_stride2_impratio10": dict(REV2, stride=2, impratio=10.0),
+    "rev2_stride4": dict(REV2, stride=4),
+    "rev2_stride2_norefsafe": dict(REV2, stride=2, refsafe=False),
+    "rev2_stride2_norefsafe_noslip20": dict(REV2, stride=2, refsafe=False, noslip_iterations=20),
+    "rev2_stride2_norefsafe_solref017": dict(REV2, stride=2, refsafe=False, solref=(0.017, 1.0)),
 }
 
 

@@ -307,3 +307,32 @@ def test_spinning_and_rolling_friction_perturbations_act_in_mujoco():
         assert lat == 0.7 and np.isnan(roll) and np.isnan(spin)
     finally:
         fixed.close()
+
+
+def test_a_coarser_mujoco_timestep_keeps_the_physics_step_count(mj_claw):
+    """``stride``: MuJoCo steps once every ``stride`` physics steps of 1/240 s (the rollout counts the
+    same steps); a stride that does not divide the control step is one AssetError naming the fix."""
+    from e2r.errors import AssetError
+    from e2r.physics.mujoco import MuJoCoSettings, MuJoCoWorld
+
+    task = mj_claw
+    w = MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(stride=2))
+    try:
+        dt = task.sim.time_step
+        assert w.m.opt.timestep == pytest.approx(2 * dt)
+        w.reset()
+        t0 = w.d.time
+        w.step(1)
+        assert w.d.time == t0  # half a MuJoCo step: nothing yet
+        w.step(1)
+        assert w.d.time == pytest.approx(t0 + 2 * dt)
+        w.step(4)
+        assert w.d.time == pytest.approx(t0 + 6 * dt)
+    finally:
+        w.close()
+    assert not mj_claw.world.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)  # the default
+    w = MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(refsafe=False))
+    assert w.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    w.close()
+    with pytest.raises(AssetError, match="divisor"):
+        MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(stride=3))

@@ -51,6 +51,13 @@ class MuJoCoSettings:
 
     substeps: int = 1
     """MuJoCo steps per physics step of ``SimConfig.time_step`` (MuJoCo's timestep is their ratio)."""
+    stride: int = 1
+    """Physics steps of ``SimConfig.time_step`` per MuJoCo step (MuJoCo's timestep is ``stride x
+    time_step / substeps``); it must divide the robot's ``sim_steps_per_control``. The rollout still
+    counts physics steps of ``time_step``: MuJoCo steps at the end of every ``stride`` of them, and
+    the state seen in between is the last MuJoCo step's."""
+    refsafe: bool = True
+    """MuJoCo's refsafe: a solref time constant acts as at least 2 timesteps (off: as given)."""
     integrator: str = "implicitfast"
     cone: str = "elliptic"
     impratio: float = 1.0
@@ -319,7 +326,7 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
     spec.compiler.autolimits = True
     spec.compiler.degree = False  # radians, as PyBullet
     opt = spec.option
-    opt.timestep = sim.time_step / st.substeps
+    opt.timestep = sim.time_step * st.stride / st.substeps
     opt.gravity = list(sim.gravity)
     opt.integrator = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                       "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -330,6 +337,8 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
     opt.ls_iterations = st.ls_iterations
     opt.noslip_iterations = st.noslip_iterations
     opt.tolerance = st.tolerance
+    if not st.refsafe:
+        opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
     f_obj = model.obj.friction
     spin_obj, roll_obj = obj.spinning_friction, obj.rolling_friction
     classes: dict[str, int] = {}
@@ -568,6 +577,10 @@ class MuJoCoWorld(PhysicsWorld):
         self._inv_tau = 1.0 / (st.servo_tau_steps * self.sim.time_step)
         self._k = r.sim_steps_per_control
         self._sub = int(st.substeps)
+        self._stride = int(st.stride)
+        if self._stride < 1 or self._k % self._stride:
+            raise AssetError(f"MuJoCo stride {st.stride} must be a divisor of robot {r.name!r}'s "
+                             f"sim_steps_per_control ({self._k}); choose a stride that divides it")
         obj_free = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
         self._obj_qadr = int(m.jnt_qposadr[obj_free])
         self._obj_dadr = int(m.jnt_dofadr[obj_free])
@@ -663,13 +676,15 @@ class MuJoCoWorld(PhysicsWorld):
         self._target[self._n_arm:self._n_arm + self._n_grip] = q
 
     def step(self, n: int) -> None:
-        m, d, k = self.m, self.d, self._k
+        m, d, k, stride = self.m, self.d, self._k, self._stride
         step = mujoco.mj_step
         while n > 0:
             if self._phase == 0:  # the servo's velocity targets, once per control step
                 d.ctrl[:] = (self._target - d.qpos[self._act_q]) * self._inv_tau
             s = min(n, k - self._phase)
-            step(m, d, s * self._sub)
+            n_mj = (self._phase + s) // stride - self._phase // stride  # MuJoCo steps that end in here
+            if n_mj:
+                step(m, d, n_mj * self._sub)
             self._phase = (self._phase + s) % k
             n -= s
         self._nstep += 1
