@@ -73,8 +73,7 @@ SETTINGS: dict[str, dict] = {
     "noslip10_solref_0085_solimp_hard": dict(noslip_iterations=10, solref=(0.0085, 1.0),
                                              solimp=(0.95, 0.99, 0.001, 0.5, 2.0)),
     "noslip10_solref_0085_tors01": dict(noslip_iterations=10, solref=(0.0085, 1.0), torsional_friction=0.1),
-    "noslip10_solref_0085_condim4_pack": dict(noslip_iterations=10, solref=(0.0085, 1.0), condim=4,
-                                              spin_rolling="pack"),
+    "noslip10_solref_0085_condim4_pack": REV2,
     "noslip5_solref_0085": dict(noslip_iterations=5, solref=(0.0085, 1.0)),
     "noslip10_solref_0085_tol1e-6": dict(noslip_iterations=10, solref=(0.0085, 1.0), tolerance=1e-6),
     "noslip20_impratio10_condim6_pack": dict(noslip_iterations=20, impratio=10.0, condim=6, spin_rolling="pack"),
@@ -82,11 +81,9 @@ SETTINGS: dict[str, dict] = {
     # MuJoCo keeps a solref time constant at >= 2 timesteps, so 0.0085 s acts as 2 x stride / 240 s
     "rev2_stride2": dict(REV2, stride=2),
     "rev2_stride2_noslip20": dict(REV2, stride=2, noslip_iterations=20),
-    "rev2_stride2_condim6_pack": dict(REV2, stride=2, condim=6),
     "rev2_stride2_impratio10": dict(REV2, stride=2, impratio=10.0),
     "rev2_stride4": dict(REV2, stride=4),
     "rev2_stride2_norefsafe": dict(REV2, stride=2, refsafe=False),
-    "rev2_stride2_norefsafe_noslip20": dict(REV2, stride=2, refsafe=False, noslip_iterations=20),
     "rev2_stride2_norefsafe_solref017": dict(REV2, stride=2, refsafe=False, solref=(0.017, 1.0)),
 }
 

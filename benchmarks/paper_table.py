@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
+
+from e2r.metrics import wilson_interval
 
 PAPER_RUN_SUCCESS = {  # Sec. V: "On each seed, E2R ...", rates over 5 objects x 5 seeds
     "baxter_2f": {"e2r": 1.00, "nsmbs": 0.96, "ns": 0.84, "random": 0.12},
@@ -28,16 +29,6 @@ PAPER_RUN_SUCCESS = {  # Sec. V: "On each seed, E2R ...", rates over 5 objects x
 PAPER_REPERTOIRE = {"baxter_2f": {"e2r": "~32k", "nsmbs": "~36k", "ns": "<7k", "random": "-"}}
 PAPER_BUDGET = {"baxter_2f": 200_000, "kuka_claw": 400_000, "kuka_allegro": 400_000}
 ALGOS = ("e2r", "nsmbs", "ns", "random")
-
-
-def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """95 % Wilson score interval of k successes in n trials."""
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    c = (p + z * z / (2 * n)) / (1 + z * z / n)
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, c - h), min(1.0, c + h)
 
 
 def main() -> None:
@@ -69,7 +60,7 @@ def main() -> None:
         if not rs:
             continue
         k, n = sum(bool(r["success"]) for r in rs), len(rs)
-        lo, hi = wilson(k, n)
+        lo, hi = wilson_interval(k, n)
         sizes = [int(r["repertoire_size"]) for r in rs]
         mean = sum(sizes) / n
         stats[a] = {"rate": k / n, "size": mean, "ac": sum(r["ac"] for r in rs) / n, "gc": sum(r["gc"] for r in rs) / n}

@@ -332,7 +332,9 @@ def test_a_coarser_mujoco_timestep_keeps_the_physics_step_count(mj_claw):
         w.close()
     assert not mj_claw.world.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)  # the default
     w = MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(refsafe=False))
-    assert w.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
-    w.close()
+    try:
+        assert w.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    finally:
+        w.close()
     with pytest.raises(AssetError, match="divisor"):
         MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(stride=3))
