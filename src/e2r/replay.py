@@ -193,16 +193,7 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
 
 def _mirror(world, view) -> None:
     """Copy the joint positions and the object pose of a MuJoCo ``world`` into the PyBullet ``view``."""
-    from e2r._pybullet import pb
-
-    m, d = world.m, world.d
-    for lk in world.scene_model.robot:
-        if lk.joint is not None:
-            jid = world.joint_id(lk.index)
-            pb.resetJointState(view.robot, lk.index, float(d.qpos[m.jnt_qposadr[jid]]), physicsClientId=view.cid)
-    b = world._obj_body
-    q = d.xquat[b]
-    pb.resetBasePositionAndOrientation(view.obj, d.xpos[b].tolist(), [q[1], q[2], q[3], q[0]], physicsClientId=view.cid)
+    world.mirror_into(view)
 
 
 def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, size: tuple[int, int], view=None):

@@ -70,7 +70,7 @@ def _writer_class(fmt: str):
 
 
 def load_run(run_dir: str | os.PathLike):
-    """(robot, object, config.json dict, Repertoire) of one run directory; one-line errors."""
+    """(robot, object, backend, config.json dict, Repertoire) of one run directory; one-line errors."""
     from e2r.repertoire import load_repertoire
     from e2r.rundir import read_run
 
@@ -78,11 +78,8 @@ def load_run(run_dir: str | os.PathLike):
     if d.is_dir() and not (d / "config.json").exists() and (d / "campaign.json").exists():
         raise E2RError(f"{d} is a campaign; export one of its runs: {d}/runs/<robot>/<object>/<algo>/s<seed>")
     rec = read_run(d)
-    if rec.backend != "pybullet":
-        raise E2RError(f"{d} was run with the {rec.backend} backend; e2r export and view re-run grasps in PyBullet "
-                       "only: export a PyBullet run")
     rep = load_repertoire(d)
-    return rec.robot, rec.object, rec.config, rep
+    return rec.robot, rec.object, rec.backend, rec.config, rep
 
 
 def pick_indices(d: Path, n: int, indices=None, select=None, rep=None) -> list[int]:
@@ -152,7 +149,7 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
 
     Writer = _writer_class(fmt)
     d, out = Path(run_dir), Path(out)
-    robot, obj, cfg, rep = load_run(d)
+    robot, obj, backend, cfg, rep = load_run(d)
     n = len(rep)
     if n == 0:
         raise E2RError(f"the repertoire in {d} is empty: the run found no successful grasp to export; run it longer "
@@ -164,28 +161,31 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
         raise E2RError("--images goes into learning datasets: use --format hdf5 or lerobot")
     check_output(out, force)
     t0, c0 = time.perf_counter(), time.process_time()
-    task = make_task(robot, obj)
+    task = make_task(robot, obj, sim=backend)
     if rep.genome.shape[1] != task.genome_dim:
         raise E2RError(f"the repertoire in {d} holds genomes of {rep.genome.shape[1]} genes, but {robot} takes "
                        f"{task.genome_dim}: it belongs to another robot or e2r version")
+    from e2r.export.trajectory import drawing_world, record_grasp
+
     scores = robustness_scores(d, n)
     world = task.world
+    view = drawing_world(world)  # names the joints, draws the camera's images and the link frames
     camera = None
     if images is not None:
         from e2r.replay import _Camera
 
-        camera = _Camera(world, images)
-    meta = run_meta(task, world, cfg, robot, obj, d)
+        camera = _Camera(view, images)
+    meta = run_meta(task, view, cfg, robot, obj, d)
+    meta["backend"] = backend
     meta["robustness_criteria"] = sorted(scores)
     tmp = out.with_name(out.name + ".partial")
     _remove(tmp)
-    from e2r.export.trajectory import record_grasp
-
     reproduced = 0
     try:
         w = Writer(tmp, meta)
         for k, i in enumerate(chosen):
-            rec = record_grasp(world, rep.genome[i], index=i, stored_t_touch=int(rep.t_touch[i]), camera=camera)
+            rec = record_grasp(world, rep.genome[i], index=i, stored_t_touch=int(rep.t_touch[i]), camera=camera,
+                               view=view)
             reproduced += rec.reproduced
             row = {"rollout_index": int(rep.rollout_index[i]), "generation": int(rep.generation[i]),
                    **{f"robustness_{c}": (None if np.isnan(v[i]) else float(v[i])) for c, v in scores.items()}}
@@ -202,6 +202,8 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
         _remove(tmp)
         raise
     finally:
+        if view is not world:
+            view.close()
         task.close()
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file()) if out.is_dir() else out.stat().st_size
     return {"out": str(out), "format": fmt, "grasps": len(chosen), "reproduced": int(reproduced),

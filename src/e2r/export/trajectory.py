@@ -9,7 +9,11 @@ it holds those measured at ``T``. Command ``t`` is sent at ``t * control_period`
 The *measured* trajectory has one state more than the command: state ``s`` is the scene after ``s``
 control steps (state 0 is the restored scene before the first command), read between control steps
 without changing the physics (the same hook as ``e2r replay``), so the rollout is the one the run
-evaluated.
+evaluated, on the run's own backend. Joint positions and velocities and the object's pose are the
+backend's state; the end-effector and link frames are the forward kinematics of those joints in a
+PyBullet world of the same scene (the world itself on PyBullet; for MuJoCo a PyBullet world that is
+never stepped, its joints and object set to MuJoCo's at every state, as ``e2r replay`` draws it).
+Contact flags are the backend's own, from its last collision detection.
 """
 
 from __future__ import annotations
@@ -59,8 +63,19 @@ class GraspRecording:
         return len(self.command_time)
 
 
+def drawing_world(world):
+    """The PyBullet world that draws (and names the joints of) ``world``: ``world`` itself on
+    PyBullet, else a new PyBullet world of the same scene, which the caller closes."""
+    if getattr(world, "backend", "pybullet") == "pybullet":
+        return world
+    from e2r.sim import World
+
+    return World(world.robot_spec, world.object_spec, world.sim)
+
+
 def joint_names(world) -> dict:
-    """Names and kinds of the robot's arm and gripper joints, from the model file."""
+    """Names and kinds of the robot's arm and gripper joints, from the model file (``world``: a
+    PyBullet world, see :func:`drawing_world`)."""
     from e2r._pybullet import pb
 
     r = world.robot_spec
@@ -99,16 +114,23 @@ def link_frames(world) -> np.ndarray:
 
 
 def record_grasp(world, genome: np.ndarray, index: int = 0, stored_t_touch: int = -1,
-                 camera=None, links_every: int = 0) -> GraspRecording:
-    """Re-run ``genome`` in ``world`` (an :class:`e2r.sim.World`) and record command and measurements.
+                 camera=None, links_every: int = 0, view=None) -> GraspRecording:
+    """Re-run ``genome`` in ``world`` (an :class:`e2r.physics.PhysicsWorld` of either backend) and
+    record command and measurements.
 
-    ``camera``: an object with ``frame() -> (H, W, 3) uint8`` (e.g. :class:`e2r.replay._Camera`) to
-    take an image at every state. ``links_every``: also keep every link frame every that many
-    states (0: never), for animating the robot.
+    ``view``: the PyBullet world that draws ``world`` (:func:`drawing_world`; required unless
+    ``world`` is a PyBullet world, which draws itself). ``camera``: an object with
+    ``frame() -> (H, W, 3) uint8`` looking at ``view`` (e.g. :class:`e2r.replay._Camera`) to take an
+    image at every state. ``links_every``: also keep every link frame every that many states (0:
+    never), for animating the robot.
     """
     from e2r._pybullet import pb
 
-    c, body, obj, table = world.cid, world.robot, world.obj, world.table
+    if view is None:
+        if getattr(world, "backend", "pybullet") != "pybullet":
+            raise ValueError("record_grasp of a non-PyBullet world needs view=drawing_world(world)")
+        view = world
+    mirror = None if view is world else world.mirror_into
     r = world.robot_spec
     ctl = world.controller
     g = ctl.check(genome)[0]
@@ -116,7 +138,6 @@ def record_grasp(world, genome: np.ndarray, index: int = 0, stored_t_touch: int 
     T, k = ctl.T, r.sim_steps_per_control
     dt = world.sim.time_step
     arm_ids, grip_ids = list(r.arm_joints), list(r.gripper_joints)
-    touch = frozenset(r.touch_links)
     hold_steps = int(round(r.success.hold_s / dt))
 
     states: list[tuple] = []
@@ -125,20 +146,17 @@ def record_grasp(world, genome: np.ndarray, index: int = 0, stored_t_touch: int 
     links: list[np.ndarray] = []
 
     def read(physics_steps: int) -> None:
-        js = pb.getJointStates(body, arm_ids + grip_ids, physicsClientId=c)
-        ls = pb.getLinkState(body, r.ee_link, computeForwardKinematics=True, physicsClientId=c)
-        op = pb.getBasePositionAndOrientation(obj, physicsClientId=c)
-        ro = pb.getContactPoints(body, obj, physicsClientId=c)
-        flags = (any(cp[3] in touch for cp in ro), bool(ro),
-                 bool(pb.getContactPoints(body, table, physicsClientId=c)),
-                 bool(pb.getContactPoints(obj, table, physicsClientId=c)))
-        states.append(([s[0] for s in js], [s[1] for s in js], tuple(ls[4]) + tuple(ls[5]),
-                       tuple(op[0]) + tuple(op[1]), flags))
+        if mirror is not None:
+            mirror(view)
+        q, qd = world.joint_states()
+        ls = pb.getLinkState(view.robot, r.ee_link, computeForwardKinematics=True, physicsClientId=view.cid)
+        op = world.object_pose()
+        states.append((q, qd, tuple(ls[4]) + tuple(ls[5]), tuple(op[0]) + tuple(op[1]), world.contact_flags()))
         phys.append(physics_steps)
         if camera is not None:
             images.append(camera.frame())
         if links_every and (len(states) - 1) % links_every == 0:
-            links.append(link_frames(world))
+            links.append(link_frames(view))
 
     def on_step(t: int) -> None:
         read((t + 1) * k if t < T else T * k + min((t - T + 1) * k, hold_steps))
@@ -147,7 +165,7 @@ def record_grasp(world, genome: np.ndarray, index: int = 0, stored_t_touch: int 
     read(0)
     out = world.rollout_one(g, on_step=on_step)
     if links_every and (len(states) - 1) % links_every != 0:
-        links.append(link_frames(world))  # the last state
+        links.append(link_frames(view))  # the last state (mirrored by its read)
     n_arm = len(arm_ids)
     q = np.array([s[0] for s in states], np.float64)
     n = len(states) - 1  # commands sent

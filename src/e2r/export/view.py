@@ -5,7 +5,7 @@ the table and the object (its visual mesh, decimated), every successful end-effe
 the first touch coloured by time from the start, and the first contact points on the object.
 Check boxes filter by run and algorithm, a slider by robustness (when the runs have scores, see
 :mod:`e2r.export.robustness`). A click on a path animates the robot's links (convex hulls of their
-visual meshes) and the object through that grasp, re-run in PyBullet when the page was written
+visual meshes) and the object through that grasp, re-run on the runs' own backend when the page was written
 (``--animate N`` grasps, spread over the runs; the others show their path only).
 
 ``DIR`` is a run, or a campaign (``DIR/runs/<robot>/<object>/<algo>/s<seed>``, as ``e2r compare`` writes; pick one robot/object
@@ -62,6 +62,7 @@ class RunEntry:
     algo: str
     seed: object
     rep: object
+    backend: str = "pybullet"
 
 
 def find_runs(d: Path) -> list[Path]:
@@ -84,10 +85,10 @@ def load_runs(d: Path, robot: str | None = None, obj: str | None = None) -> list
 
     entries = []
     for p in find_runs(d):
-        r, o, cfg, rep = load_run(p)
+        r, o, backend, cfg, rep = load_run(p)
         run = cfg.get("run", {})
         label = str(p.relative_to(d)) if p != d else p.name
-        entries.append(RunEntry(p, label, r, o, str(run.get("algo", "?")), run.get("seed"), rep))
+        entries.append(RunEntry(p, label, r, o, str(run.get("algo", "?")), run.get("seed"), rep, backend))
     pairs = sorted({(e.robot, e.object) for e in entries})
     if robot is not None or obj is not None:
         entries = [e for e in entries if (robot is None or e.robot == robot) and (obj is None or e.object == obj)]
@@ -97,6 +98,10 @@ def load_runs(d: Path, robot: str | None = None, obj: str | None = None) -> list
     elif len(pairs) > 1:
         raise E2RError(f"{d} holds runs on {len(pairs)} robot/object pairs ("
                        + ", ".join(f"{a}/{b}" for a, b in pairs) + "); pick one with --robot R --object O")
+    backends = sorted({e.backend for e in entries})
+    if len(backends) > 1:
+        raise E2RError(f"the runs in {d} were simulated with {' and '.join(backends)}; a page re-runs its grasps in "
+                       "one backend: give a directory whose runs share one")
     return entries
 
 
@@ -272,7 +277,7 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
     """
     from e2r.export import check_output
     from e2r.export.robustness import robustness_scores
-    from e2r.export.trajectory import link_frames, record_grasp
+    from e2r.export.trajectory import drawing_world, link_frames, record_grasp
     from e2r.task import make_task
 
     _, get_plotlyjs = _plotly()
@@ -287,13 +292,17 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
         raise E2RError(f"--animate must be >= 0 grasps, got {animate}")
     check_output(out, force=force)
     t0 = time.perf_counter()
-    task = make_task(runs[0].robot, runs[0].object)
+    task = make_task(runs[0].robot, runs[0].object, sim=runs[0].backend)
+    world = view = task.world
     try:
-        world = task.world
+        view = drawing_world(world)  # PyBullet: the world itself; MuJoCo: a PyBullet world it is mirrored into
         dt = task.sim.time_step * task.robot.sim_steps_per_control
-        geo = scene_geometry(world)
-        rest_link = object_link_pose(world, np.array([tuple(world.info.rest_position) + tuple(world.info.rest_orientation)]))[0]
-        home = link_frames(world)
+        geo = scene_geometry(view)
+        rest_link = object_link_pose(view, np.array([tuple(world.info.rest_position) + tuple(world.info.rest_orientation)]))[0]
+        if view is not world:
+            world.reset()
+            world.mirror_into(view)  # the robot's home pose as the run's backend settled it
+        home = link_frames(view)
         grasps, criteria = [], set()
         animated = _spread(runs, animate)
         anim: dict[str, dict] = {}
@@ -310,16 +319,18 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
                      "rob": {k: (None if np.isnan(v[i]) else round(float(v[i]), 3)) for k, v in scores.items()}}
                 if (r, i) in animated:
                     rec = record_grasp(world, rep.genome[i], index=i, stored_t_touch=int(rep.t_touch[i]),
-                                       links_every=ANIMATE_EVERY)
+                                       links_every=ANIMATE_EVERY, view=view)
                     frames = _thin(len(rec.state_time), len(rec.state_time))[::ANIMATE_EVERY]
                     if frames[-1] != len(rec.state_time) - 1:
                         frames = np.append(frames, len(rec.state_time) - 1)
-                    objp = object_link_pose(world, rec.object_pose[frames])
+                    objp = object_link_pose(view, rec.object_pose[frames])
                     g["a"] = len(anim)
                     anim[str(len(anim))] = {"L": np.round(rec.link_poses, 4).tolist(), "O": np.round(objp, 4).tolist(),
                                             "T": np.round(rec.state_time[frames], 3).tolist(), "ok": rec.reproduced}
                 grasps.append(g)
     finally:
+        if view is not world:
+            view.close()
         task.close()
     lo, hi = _bounds(geo, rest_link, home, grasps, anim)
     doc = {

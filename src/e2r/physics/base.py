@@ -164,6 +164,21 @@ class PhysicsWorld(ABC):
     def close(self) -> None:
         """Backend: release the simulator."""
 
+    # read-outs for recording a grasp (export, view); the rollout itself never calls them
+    @abstractmethod
+    def joint_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """Backend: positions and velocities (n_arm + n_gripper,) of the arm joints, then the gripper
+        joints (rad and rad/s; m and m/s for prismatic joints)."""
+
+    @abstractmethod
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Backend: world position (3,) m and orientation (x, y, z, w) of the object's centre-of-mass frame."""
+
+    @abstractmethod
+    def contact_flags(self) -> tuple[bool, bool, bool, bool]:
+        """Backend: (a touch link touches the object, any robot link touches the object, the robot
+        touches the table, the object touches the table) in the current state."""
+
     def version(self) -> str:
         """Backend name and version, e.g. ``"pybullet 3.2.7"``."""
         return self.backend

@@ -571,6 +571,8 @@ class MuJoCoWorld(PhysicsWorld):
         self._arm_q = np.array([qadr(j) for j in r.arm_joints])
         act_joints = list(r.arm_joints) + list(r.gripper_joints) + [j for j, _ in r.held_joints]
         self._act_q = np.array([qadr(j) for j in act_joints])
+        self._act_dof = np.array([int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"j{j}")])
+                                  for j in act_joints], np.int64)
         self._n_arm, self._n_grip = r.n_arm, len(r.gripper_joints)
         self._target = np.concatenate([np.array(r.initial_arm, float), self._g_open,
                                        np.array([q for _, q in r.held_joints], float)])
@@ -785,6 +787,36 @@ class MuJoCoWorld(PhysicsWorld):
             self.step(n)
         finally:
             d.xfrc_applied[self._obj_body, :3] = 0.0
+
+    def joint_states(self) -> tuple[np.ndarray, np.ndarray]:
+        d, n = self.d, self._n_arm + self._n_grip
+        dof = self._act_dof[:n]
+        return d.qpos[self._act_q[:n]].copy(), d.qvel[dof].copy()
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        # from the free joint, i.e. the current state (xpos/xquat hold the state before the last step)
+        a, q = self._obj_qadr, self.d.qpos
+        return q[a:a + 3].copy(), _wxyz_to_xyzw(q[a + 3:a + 7])
+
+    def contact_flags(self) -> tuple[bool, bool, bool, bool]:
+        if self._scan_key == -1:  # restored, not stepped: d.contact is the last rollout's; detect anew
+            mujoco.mj_fwdPosition(self.m, self.d)  # derived quantities only; the next mj_step redoes them
+        f = self._flags()
+        return bool(f & _F_TOUCH), bool(f & _F_ROBOT_OBJ), bool(f & _F_ROBOT_TABLE), bool(f & _F_OBJ_TABLE)
+
+    def mirror_into(self, view) -> None:
+        """Copy the robot's joint positions and velocities and the object's pose into the PyBullet
+        world ``view`` of the same scene (for drawing; ``view`` is never stepped)."""
+        from e2r._pybullet import pb
+
+        m, d = self.m, self.d
+        for lk in self.scene_model.robot:
+            if lk.joint is not None:
+                jid = self.joint_id(lk.index)
+                pb.resetJointState(view.robot, lk.index, float(d.qpos[m.jnt_qposadr[jid]]),
+                                   float(d.qvel[m.jnt_dofadr[jid]]), physicsClientId=view.cid)
+        pos, orn = self.object_pose()
+        pb.resetBasePositionAndOrientation(view.obj, pos.tolist(), orn.tolist(), physicsClientId=view.cid)
 
     def joint_id(self, link: int) -> int:
         """MuJoCo joint id of PyBullet joint ``link``."""

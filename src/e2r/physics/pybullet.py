@@ -383,6 +383,23 @@ class PyBulletWorld(PhysicsWorld):
 
     self_collision = _self_collision
 
+    def joint_states(self) -> tuple[np.ndarray, np.ndarray]:
+        js = pb.getJointStates(self.robot, list(self._arm_ids) + list(self.robot_spec.gripper_joints),
+                               physicsClientId=self.cid)
+        return np.array([s[0] for s in js], np.float64), np.array([s[1] for s in js], np.float64)
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        pos, orn = pb.getBasePositionAndOrientation(self.obj, physicsClientId=self.cid)
+        return np.array(pos, np.float64), np.array(orn, np.float64)
+
+    def contact_flags(self) -> tuple[bool, bool, bool, bool]:
+        c = self.cid
+        ro = pb.getContactPoints(self.robot, self.obj, physicsClientId=c)
+        touch = self._touch_set
+        return (any(cp[3] in touch for cp in ro), bool(ro),
+                bool(pb.getContactPoints(self.robot, self.table, physicsClientId=c)),
+                bool(pb.getContactPoints(self.obj, self.table, physicsClientId=c)))
+
     def version(self) -> str:
         return f"pybullet {pybullet_version()}"
 
