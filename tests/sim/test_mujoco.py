@@ -182,6 +182,40 @@ def test_stored_mujoco_grasps_replay(robot):
         task.close()
 
 
+def test_every_pair_has_a_stored_mujoco_grasp():
+    """All 18 robot x object pairs hold a scripted grasp on MuJoCo (make_fixtures.py grasps --sim mujoco)."""
+    from pathlib import Path
+
+    for robot in ("baxter_2f", "kuka_allegro", "kuka_claw"):
+        with np.load(Path(__file__).resolve().parents[1] / "fixtures" / f"{robot}_grasps_mujoco.npz") as d:
+            for obj in ("apple", "chips_can", "gelatin_box", "mug", "power_drill", "pb_mug"):
+                assert len(d[f"{obj}_success"]) >= 1 and d[f"{obj}_success"].shape[1] == 22, (robot, obj)
+                assert (d[f"{obj}_lift"] > 0.05).all(), (robot, obj)
+
+
+LATE = [("baxter_2f", "power_drill"), ("kuka_allegro", "gelatin_box"), ("kuka_claw", "chips_can")]
+
+
+@pytest.mark.parametrize("robot, obj", LATE, ids=[f"{r}-{o}" for r, o in LATE])
+def test_the_wide_grid_grasps_replay(robot, obj):
+    """The pairs that held only with make_fixtures.py's wide grid (lower, off-centre pinches; the
+    Allegro palm higher and closer) replay as stored."""
+    from pathlib import Path
+
+    from e2r import make_task
+
+    with np.load(Path(__file__).resolve().parents[1] / "fixtures" / f"{robot}_grasps_mujoco.npz") as d:
+        g, tt, b1 = d[f"{obj}_success"][:1], d[f"{obj}_t_touch"][:1], d[f"{obj}_b1"][:1]
+    task = make_task(robot, obj, sim="mujoco")
+    try:
+        out = task.evaluate(g)
+        assert out.success.all() and out.valid.all(), f"{robot} + {obj}"
+        np.testing.assert_array_equal(out.t_touch, tt)
+        np.testing.assert_array_equal(out.b1, b1)  # bit-identical to the stored outcome
+    finally:
+        task.close()
+
+
 def test_dask_local_cluster_is_bit_identical_to_serial(mj_claw):
     """MuJoCo rollouts on a Dask local cluster (2 workers) are those of the serial executor, bit for bit."""
     pytest.importorskip("dask.distributed")

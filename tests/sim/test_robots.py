@@ -58,7 +58,7 @@ def _stored(robot: str) -> dict[str, np.ndarray]:
         return {k: d[k] for k in d.files}
 
 
-GRASPS = [("kuka_claw", "mug"), ("kuka_claw", "power_drill"),
+GRASPS = [("kuka_claw", "mug"), ("kuka_claw", "power_drill"), ("kuka_claw", "chips_can"),
           ("baxter_2f", "gelatin_box"), ("baxter_2f", "mug"), ("baxter_2f", "pb_mug"),
           ("kuka_allegro", "apple"), ("kuka_allegro", "mug"), ("kuka_allegro", "pb_mug")]
 
@@ -81,12 +81,12 @@ def test_stored_grasp_succeeds(robot, obj):
         task.close()
 
 
-def test_every_pair_but_the_claw_on_the_chips_can_has_stored_grasps():
+def test_every_pair_has_stored_grasps():
+    """18 / 18 pairs; the claw + chips_can only with make_fixtures.py's wide grid (the first grid's
+    centred pinches knock the 24 cm can over)."""
     for robot in ROBOTS:
         d = _stored(robot)
         for obj in OBJECTS:
-            if (robot, obj) == ("kuka_claw", "chips_can"):
-                continue  # no scripted top-down claw grasp found: the open claw knocks the 24 cm can over
             if (robot, obj) == ("kuka_claw", "pb_mug"):
                 continue  # kuka_claw_pb_mug.npz
             assert len(d[f"{obj}_success"]) >= 1, (robot, obj)
