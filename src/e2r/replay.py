@@ -191,11 +191,6 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     }
 
 
-def _mirror(world, view) -> None:
-    """Copy the joint positions and the object pose of a MuJoCo ``world`` into the PyBullet ``view``."""
-    world.mirror_into(view)
-
-
 def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, size: tuple[int, int], view=None):
     """Roll ``genome`` out in ``world``: the outcome, the frames taken every ``every`` steps and
     their control steps. ``view``: a PyBullet world that draws a MuJoCo ``world`` (its state
@@ -210,7 +205,7 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
     def on_render(t: int) -> None:
         last[0] = t
         if view is not None and (gui or t % every == 0):
-            _mirror(world, view)
+            world.mirror_into(view)
         if t % every == 0:
             frames.append(camera.frame())
             steps.append(t)
@@ -228,7 +223,7 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
             if render:
                 on_render(t)
             elif view is not None:
-                _mirror(world, view)
+                world.mirror_into(view)
             wait = start + (t + 1) * control_dt - time.perf_counter()  # real time
             if wait > 0:
                 time.sleep(wait)
@@ -237,7 +232,7 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
     out = world.rollout_one(genome, on_step=on_step)
     if render and last[0] >= 0 and last[0] % every != 0:
         if view is not None:
-            _mirror(world, view)
+            world.mirror_into(view)
         frames.append(camera.frame())  # the last step (the end of the hold, or of the episode)
         steps.append(last[0])
     if gui:
