@@ -108,3 +108,38 @@ def test_compare_exits_non_zero_and_reports_failed_runs(tmp_path, capsys):
     (d / "config.json").unlink()
     assert main(args) == 0
     assert not (d / "failed.json").exists() and "## Missing runs" not in (out / "report.md").read_text()
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_to_compare_alone_checkpoints_its_running_runs(tmp_path, sig):
+    """kill -INT / -TERM of the compare process only (a scheduler, a script): its running `e2r run`
+    children get one SIGINT, checkpoint and stop; the compare exits 130 and nothing keeps running."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "c"
+    proc = subprocess.Popen([sys.executable, "-m", "e2r.cli", "compare", "--algos", "random", "--seeds", "2",
+                             "--budget", "100000", "--set", "mu=4", "--set", "lambda_=4", "--jobs", "2",
+                             "--no-progress", "--no-report", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    runs = [run_dir(out, "kuka_claw", "pb_mug", "random", s) for s in (0, 1)]
+    deadline = time.time() + 300
+    while not all((d / "metrics.jsonl").exists() and len((d / "metrics.jsonl").read_text().splitlines()) >= 2
+                  for d in runs):
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.time() < deadline, "the runs did not start"
+        time.sleep(0.05)
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted; finished runs are kept and the others checkpointed" in err and "Traceback" not in err
+    for d in runs:
+        log = (d / "stderr.log").read_text()
+        assert "finishing this generation, checkpointing and stopping" in log
+        assert "interrupted twice" not in log  # one signal each, not two
+        summary = json.loads((d / "summary.json").read_text())
+        assert (d / "checkpoint.npz").exists() and not summary["finished"] and summary["rollouts"] < 100000
+    ps = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
+    assert ps.stdout.strip() == "", "a run kept running after the compare stopped"

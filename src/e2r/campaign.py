@@ -17,8 +17,10 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
@@ -224,6 +226,9 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
     failed = 0
 
     failures: list[dict] = []
+    live: set = set()  # the running e2r run processes, to pass an interrupt on to
+    lock = threading.Lock()
+    stopping = [False]
 
     def one(item) -> tuple[tuple, int, float, str]:
         robot, obj, algo, seed, d, state = item
@@ -231,8 +236,19 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
         t0 = time.perf_counter()
         with open(d / "stderr.log", "ab") as err:
             start = err.tell()
-            rc = subprocess.run(run_command(c, d, robot, obj, algo, seed, state), stdout=subprocess.DEVNULL,
-                                stderr=err).returncode
+            with lock:
+                if stopping[0]:
+                    raise KeyboardInterrupt
+                # in a process group of its own: a Ctrl-C reaches this process only, which passes it on
+                # once (a run interrupted twice stops without its last generation)
+                proc = subprocess.Popen(run_command(c, d, robot, obj, algo, seed, state), stdout=subprocess.DEVNULL,
+                                        stderr=err, process_group=0)
+                live.add(proc)
+            try:
+                rc = proc.wait()
+            finally:
+                with lock:
+                    live.discard(proc)
         reason = ""
         if rc != 0:
             with open(d / "stderr.log", "rb") as fh:
@@ -243,6 +259,13 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
             (d / FAILED_FILE).unlink(missing_ok=True)
         return item, rc, time.perf_counter() - t0, reason
 
+    def on_term(signum, frame):  # SIGTERM (a scheduler's stop) as Ctrl-C: the runs checkpoint
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        old_term = signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not the main thread: SIGTERM keeps its default
+        old_term = None
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         futures = [pool.submit(one, item) for item in todo]
         try:
@@ -260,9 +283,18 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
                     bar.update(1)
                     bar.set_postfix(failed=failed)
         except KeyboardInterrupt:
+            # a SIGINT sent to this process alone (kill -INT, a scheduler) reaches no run: pass it on,
+            # so that each run checkpoints and stops as on Ctrl-C; the pool then waits for them
+            with lock:
+                stopping[0] = True
+                for proc in live:
+                    proc.send_signal(signal.SIGINT)
             for fut in futures:
                 fut.cancel()
             raise
+        finally:
+            if old_term is not None:
+                signal.signal(signal.SIGTERM, old_term)
     if bar is not None:
         bar.close()
     return {"done": done, "ran": len(todo) - failed, "failed": failed, "failures": failures}
