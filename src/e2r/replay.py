@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from e2r.errors import E2RError
-from e2r.rundir import read_run
+from e2r.rundir import read_run, warn_if_other_system
 
 CAMERA_DISTANCE = 1.0
 """m: camera distance from the point it looks at (see ``CAMERA_LIFT``)."""
@@ -148,6 +148,7 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     if gif is not None:
         _pil()  # fail before simulating when Pillow is missing
     task = make_task(robot, obj, assets=assets, sim=backend)
+    warn_if_other_system(d, task, "the grasp is")
     genome = genomes[index]
     if genome.shape != (task.genome_dim,):
         raise E2RError(f"the repertoire in {d} holds genomes of shape {genome.shape}, but {robot} takes "
@@ -160,9 +161,9 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
         view = World(task.robot, task.object, task.sim, connection_mode=pb.GUI)
     world = view if gui and backend == "pybullet" else task.world
     if backend != "pybullet" and gif is not None and view is None:
-        from e2r.sim import World
+        from e2r.export.trajectory import drawing_world
 
-        view = World(task.robot, task.object, task.sim)
+        view = drawing_world(world)
     try:
         caption = height >= 3 * CAPTION_PX  # the caption band is part of the GIF's height
         render_size = (width, height - CAPTION_PX) if caption else (width, height)

@@ -370,7 +370,10 @@ def parse_criteria(text: str | list[str] | None) -> list[str]:
 def _physics_version(task) -> dict:
     from e2r.task import backend_version
 
-    return {"backend": task.backend, "version": backend_version(task.backend), "sim": task.sim.to_dict()}
+    from e2r.task import physics_revision
+
+    return {"backend": task.backend, "version": backend_version(task.backend), "sim": task.sim.to_dict(),
+            "physics_revision": physics_revision(task.backend)}
 
 
 def run_backend(run_dir: Path) -> str | None:
@@ -424,7 +427,10 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     else:
         grasps = np.arange(n_rep)
     s = settings or Settings()
+    from e2r.rundir import warn_if_other_system
+
     task = make_task(robot, obj, backend=backend or run_backend(run_dir))
+    warn_if_other_system(run_dir, task, "its successes are")
     meta = {"format": FORMAT, "robot": robot, "object": obj, "seed": int(seed), "sample": sample,
             "repertoire_n": n_rep, "settings": s.to_dict(), "physics": _physics_version(task),
             "confidence": CONFIDENCE, "robust_threshold": ROBUST,

@@ -162,3 +162,22 @@ def test_a_grasp_that_no_longer_reproduces_is_reported_with_exit_status_1(claw_t
     code, res = replay_cli()
     assert code == 1 and res["reproduced"] is False and res["success"] is False
     assert res["stored_t_touch"] == int(out.t_touch[0]) and res["t_touch"] != res["stored_t_touch"]
+
+
+def test_replay_of_a_run_of_another_physics_revision_warns_in_one_line(run_dir, claw_task, tmp_path, capsys):
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(run_dir, old)
+    doc = json.loads((old / "config.json").read_text())
+    doc["task"] = {**claw_task.describe(), "physics_revision": 1}
+    (old / "config.json").write_text(json.dumps(doc))
+    res = replay(old, 0)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("e2r: warning: ") and "physics revision 1 of pybullet" in err[0]
+    assert "the grasp is re-simulated on this e2r's system and may not reproduce" in err[0]
+    assert res["reproduced"]  # still replayed (PyBullet's revisions 1 and 2 agree on this grasp)
+    doc["task"] = claw_task.describe()  # the same system: no warning
+    (old / "config.json").write_text(json.dumps(doc))
+    replay(old, 0)
+    assert capsys.readouterr().err == ""

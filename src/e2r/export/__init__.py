@@ -161,7 +161,10 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
         raise E2RError("--images goes into learning datasets: use --format hdf5 or lerobot")
     check_output(out, force)
     t0, c0 = time.perf_counter(), time.process_time()
+    from e2r.rundir import warn_if_other_system
+
     task = make_task(robot, obj, sim=backend)
+    warn_if_other_system(d, task)
     if rep.genome.shape[1] != task.genome_dim:
         raise E2RError(f"the repertoire in {d} holds genomes of {rep.genome.shape[1]} genes, but {robot} takes "
                        f"{task.genome_dim}: it belongs to another robot or e2r version")

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import html
 import json
-import math
 import os
 import time
 from dataclasses import dataclass
@@ -278,6 +277,7 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
     from e2r.export import check_output
     from e2r.export.robustness import robustness_scores
     from e2r.export.trajectory import drawing_world, link_frames, record_grasp
+    from e2r.rundir import warn_if_other_system
     from e2r.task import make_task
 
     _, get_plotlyjs = _plotly()
@@ -293,6 +293,11 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
     check_output(out, force=force)
     t0 = time.perf_counter()
     task = make_task(runs[0].robot, runs[0].object, sim=runs[0].backend)
+    if animate:  # animations re-run grasps: say once when the runs were made on another system
+        for e in runs:
+            if (e.robot, e.object) == (runs[0].robot, runs[0].object) and \
+                    warn_if_other_system(e.path, task, "the animated grasps are"):
+                break
     world = view = task.world
     try:
         view = drawing_world(world)  # PyBullet: the world itself; MuJoCo: a PyBullet world it is mirrored into

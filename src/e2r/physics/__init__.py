@@ -13,14 +13,17 @@ BACKENDS = ("pybullet", "mujoco")
 """Backend names, as for ``--sim`` and ``sim = ...`` in a run's TOML; the first is the default."""
 DEFAULT_BACKEND = BACKENDS[0]
 
-PHYSICS_REVISION: dict[str, int] = {"pybullet": 2, "mujoco": 2}
+PHYSICS_REVISION: dict[str, int] = {"pybullet": 2, "mujoco": 3}
 """Revision of e2r's own simulated system per backend (world building, reset, contact handling):
 bumped by every deliberate change that can alter an outcome, recorded in config.json and
 summary.json, and never mixed on resume. PyBullet 1: up to issue 13; 2: the reset's collision pass
 runs twice, so that no contact state of earlier rollouts survives (rare outcomes move by ~1e-7 m).
 MuJoCo 2: contact settings chosen by benchmarks/mujoco_contact_sweep.py (noslip 10 iterations,
 robot-contact solref 0.0085 s, the pack's spinning friction as torsional friction; docs/mujoco.md).
-A run directory without the field was made at revision 1."""
+MuJoCo 3: the self-collision pairs leave the simulated model for a never-stepped monitor model, so
+that touching robot links pass through each other as in PyBullet (at revision 2 the pairs pushed
+them apart, frictionless, until the 1 mm that makes a rollout invalid) and cost nothing between
+control steps. A run directory without the field was made at revision 1."""
 
 
 def check_backend(name: str) -> str:
