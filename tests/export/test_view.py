@@ -89,6 +89,14 @@ def test_single_run_and_bad_input(campaign, claw_task, tmp_path, monkeypatch, ca
     cfg.write_text(cfg.read_text().replace("pb_mug", "apple"))
     with pytest.raises(E2RError, match="2 robot/object pairs .*--robot R --object O"):
         build_view(two)
+    mixed = tmp_path / "mixed"
+    shutil.copytree(campaign / "runs", mixed / "runs")
+    cfg = mixed / "runs/kuka_claw/pb_mug/random/s1/config.json"
+    doc = json.loads(cfg.read_text())
+    doc["run"]["sim"] = "mujoco"
+    cfg.write_text(json.dumps(doc))
+    with pytest.raises(E2RError, match="simulated with mujoco and pybullet; a page re-runs its grasps in one backend"):
+        build_view(mixed)
     monkeypatch.setitem(__import__("sys").modules, "plotly", None)
     with pytest.raises(E2RError, match=r"needs plotly: pip install 'e2r\[view\]'"):
         build_view(run, tmp_path / "p.html")
