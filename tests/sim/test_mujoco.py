@@ -374,33 +374,33 @@ def test_a_coarser_mujoco_timestep_keeps_the_physics_step_count(mj_claw):
         MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(stride=3))
 
 
-def test_self_collision_is_detected_by_a_monitor_not_simulated(mj_claw, claw_genomes):
+def test_self_collision_is_detected_and_never_pushes(mj_claw, claw_genomes):
     """Touching links pass through each other (PyBullet loads robots without self-collision): the
-    simulated model has no robot-robot pair; a never-stepped monitor model holds the monitored
-    pairs, and the hand-made self-collision genomes still end invalid."""
+    monitored pairs are detected (a rollout deeper than 1 mm is invalid) but never active: no
+    robot-robot contact adds a constraint row (physics revision 3; at revision 2 they pushed)."""
     from e2r.physics.base import monitored_pairs
-    from e2r.physics.mujoco import OBJECT, PLANE, TABLE
+    from e2r.physics.mujoco import OBJECT, PAIR_GAP, PAIR_MARGIN, PLANE, TABLE
 
     w = mj_claw.world
-    assert w.m.npair == 0
-    r = w.robot_spec
+    m = w.m
     parents = {lk.index: lk.parent for lk in w.scene_model.robot if lk.index >= 0}
-    n_pairs = len(list(monitored_pairs(parents, len(w.scene_model.robot) - 1, r.ignored_pairs())))
-    assert n_pairs > 0 and w._mon_m.npair >= n_pairs  # one MuJoCo pair per geom pair of a link pair
-    assert not w._mon_m.geom_contype.any() and not w._mon_m.geom_conaffinity.any()
-    robot_robot = []
+    n_pairs = len(list(monitored_pairs(parents, len(w.scene_model.robot) - 1, w.robot_spec.ignored_pairs())))
+    assert n_pairs > 0 and m.npair >= n_pairs  # one MuJoCo pair per geom pair of a link pair
+    assert (m.pair_margin == PAIR_MARGIN).all() and (m.pair_gap == PAIR_GAP).all()
+    assert PAIR_MARGIN + PAIR_GAP == pytest.approx(0.01)  # detected from 1 cm apart, as before
+    seen = []
 
     def hook(t):
-        d, code = w.d, w._gcode
+        d = w.d
         if d.ncon:
-            pc = code[d.contact.geom[:d.ncon]]
-            robot_robot.append(int((((pc[:, 0] | pc[:, 1]) & (OBJECT | TABLE | PLANE)) == 0).sum()))
+            codes = w._gcode[d.contact.geom[:d.ncon]]
+            rr = ((codes[:, 0] | codes[:, 1]) & (OBJECT | TABLE | PLANE)) == 0
+            if rr.any():
+                seen.append((float(d.contact.dist[:d.ncon][rr].min()), bool((d.contact.exclude[:d.ncon][rr] == 0).any())))
 
     g = claw_genomes["self_collision"][:2]
     out = mj_claw.evaluate(g)
     assert out.self_collision.all() and not out.valid.any()
     w.rollout_one(g[0], on_step=hook)
-    assert robot_robot and max(robot_robot) == 0  # the simulated model never holds a robot-robot contact
-    # the monitor saw the collision at the end: one of its pairs deeper than 1 mm
-    assert w._mon_d.ncon and (w._mon_d.contact.dist[:w._mon_d.ncon] < -1e-3).any()
-
+    assert seen and min(dist for dist, _ in seen) < -1e-3  # penetrating pairs were detected ...
+    assert not any(active for _, active in seen)  # ... and none was ever an active contact

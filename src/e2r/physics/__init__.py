@@ -20,10 +20,10 @@ summary.json, and never mixed on resume. PyBullet 1: up to issue 13; 2: the rese
 runs twice, so that no contact state of earlier rollouts survives (rare outcomes move by ~1e-7 m).
 MuJoCo 2: contact settings chosen by benchmarks/mujoco_contact_sweep.py (noslip 10 iterations,
 robot-contact solref 0.0085 s, the pack's spinning friction as torsional friction; docs/mujoco.md).
-MuJoCo 3: the self-collision pairs leave the simulated model for a never-stepped monitor model, so
-that touching robot links pass through each other as in PyBullet (at revision 2 the pairs pushed
-them apart, frictionless, until the 1 mm that makes a rollout invalid) and cost nothing between
-control steps. A run directory without the field was made at revision 1."""
+MuJoCo 3: the self-collision pairs never push (margin -1 m, gap 1.01 m), so that touching robot
+links pass through each other as in PyBullet (at revision 2, margin 0 and gap 1 cm, a penetrating
+pair was an active frictionless contact until the 1 mm that makes a rollout invalid); detection is
+unchanged. A run directory without the field was made at revision 1."""
 
 
 def check_backend(name: str) -> str:

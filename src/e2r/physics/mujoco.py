@@ -15,16 +15,14 @@ reached by a constraint of bounded force. Here every actuated joint has a MuJoCo
 (gain ``kv``, force range the pack's force, control range the pack's velocity limit) whose control
 ``(q* - q) / tau`` (``tau = 10 dt``, PyBullet's position gain 0.1) is recomputed every control step.
 Self-collision: robot links do not collide with each other (as in PyBullet, which loads the robot
-without self-collision). Every monitored link pair (the same pairs as PyBullet's) is an explicit
-MuJoCo contact pair of a second, monitor model that is never stepped: at a control step, when the
-rollout asks, the monitor gets the simulated model's geom poses and runs MuJoCo's collision
-detection on those pairs only, and a rollout is invalid when one of them is deeper than 1 mm. The
-simulated model has no robot-robot pair: touching links pass through each other as in PyBullet, and
-the monitor costs nothing between control steps. (Up to physics revision 2 the pairs sat in the
-simulated model, detected at every physics step, and their gap did not keep them inactive as meant:
-MuJoCo reads a pair's gap as a band of inactive contacts *outside* its margin, so penetrating
-links were pushed apart, frictionless, until the 1 mm that ends the rollout.) Contact settings:
-:class:`MuJoCoSettings` (docs/mujoco.md).
+without self-collision): touching links pass through each other. Every monitored link pair (the
+same pairs as PyBullet's) is an explicit MuJoCo contact pair of margin -1 m and gap 1.01 m: MuJoCo
+detects its contacts closer than margin + gap = 1 cm and makes active only those deeper than the
+margin, i.e. none; a rollout is invalid when one of them is deeper than 1 mm. (Up to physics
+revision 2 the pairs had margin 0 and gap 1 cm, meant to keep them inactive; but MuJoCo's gap is a
+band of inactive contacts *outside* the margin, so penetrating links were pushed apart,
+frictionless, until the 1 mm that ends the rollout.) Contact settings: :class:`MuJoCoSettings`
+(docs/mujoco.md).
 """
 
 from __future__ import annotations
@@ -45,10 +43,12 @@ try:
 except ImportError:  # pragma: no cover - mujoco is the optional extra e2r[mujoco]
     mujoco = None
 
-PAIR_GAP = 0.01
-"""m: gap of the monitor's self-collision pairs (MuJoCo also reports, as inactive contacts, links
-within this distance; the monitor is never stepped, and only contacts deeper than
-:data:`SELF_COLLISION_DEPTH` count). Kept from revision 2, whose detection it reproduces exactly."""
+PAIR_MARGIN = -1.0
+"""m: margin of the self-collision pairs: MuJoCo makes a contact active when it is deeper than its
+margin, so no robot-robot contact ever pushes."""
+PAIR_GAP = 1.01
+"""m: gap of the self-collision pairs: contacts closer than margin + gap (1 cm, as up to revision 2)
+are detected, and reported as inactive."""
 MESH_SUFFIXES = (".stl", ".obj")
 """Mesh files MuJoCo reads here (PyBullet's cylinders and boxes need no file)."""
 
@@ -326,9 +326,7 @@ TOUCH, ROBOT, OBJECT, TABLE, PLANE = 1, 2, 4, 8, 16
 def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig, st: MuJoCoSettings):
     """The ``MjSpec`` of the scene, and the geom classes (name -> TOUCH|ROBOT, OBJECT, TABLE, PLANE).
 
-    The spec holds the self-collision monitor's explicit pairs; :class:`MuJoCoWorld` compiles it
-    once with them (the monitor model) and once without (the simulated model): the same geoms in
-    the same order."""
+    The self-collision pairs are explicit pairs that never push (:data:`PAIR_MARGIN`)."""
     spec = mujoco.MjSpec()
     spec.modelname = f"{robot.name}_{obj.name}"
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -522,7 +520,7 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
             for gb in geoms_of[b_]:
                 p = spec.add_pair()
                 p.geomname1, p.geomname2 = ga, gb
-                p.margin, p.gap = 0.0, PAIR_GAP
+                p.margin, p.gap = PAIR_MARGIN, PAIR_GAP
                 p.condim = 1
     return spec, classes
 
@@ -569,20 +567,9 @@ class MuJoCoWorld(PhysicsWorld):
         scene = read_scene(r, obj, self.sim)
         self.scene_model = scene
         spec, classes = build_spec(scene, r, obj, self.sim, st)
-        where = f"robot {r.name!r} ({scene.robot_file}) with object {obj.name!r} ({scene.object_file})"
-        # the self-collision monitor: the scene with its explicit pairs and no other collision
-        mon = _compile(spec, where)
-        mon.geom_contype[:] = 0
-        mon.geom_conaffinity[:] = 0
-        self._mon_m, self._mon_d = mon, (mujoco.MjData(mon) if mon.npair else None)
-        self._mon_key = -1
-        self._mon_self = False
-        for p in list(spec.pairs):
-            spec.delete(p)
-        self.m = m = _compile(spec, where)
+        self.m = m = _compile(spec, f"robot {r.name!r} ({scene.robot_file}) with object {obj.name!r} "
+                                    f"({scene.object_file})")
         self.d = d = mujoco.MjData(m)
-        if m.ngeom != mon.ngeom:  # pragma: no cover - the pairs add no geom
-            raise AssertionError("the monitor and the simulated model differ in their geoms")
         # lookup tables
         code = np.zeros(m.ngeom, np.int64)
         for name, cl in classes.items():
@@ -669,25 +656,12 @@ class MuJoCoWorld(PhysicsWorld):
             pc = codes[:, 0] | codes[:, 1]
             self._pc = pc
             flags = int(np.bitwise_or.reduce(_FLAG_OF_PAIR[pc]))
+            if flags & _F_ROBOT_ROBOT:  # the self-collision pairs' (inactive) contacts
+                flags &= ~_F_ROBOT_ROBOT
+                if (con.dist[(pc & (OBJECT | TABLE | PLANE)) == 0] < -SELF_COLLISION_DEPTH).any():
+                    flags |= _F_SELF
         self._scan_key, self._scan_flags = self._nstep, flags
         return flags
-
-    def _self_collision(self) -> bool:
-        """True when a monitored link pair is deeper than :data:`SELF_COLLISION_DEPTH`, in the geom
-        poses of the last collision detection of the simulated model (those of its ``d.contact``)."""
-        if self._mon_key == self._nstep:
-            return self._mon_self
-        dm, d = self._mon_d, self.d
-        hit = False
-        if dm is not None:
-            dm.geom_xpos[:] = d.geom_xpos
-            dm.geom_xmat[:] = d.geom_xmat
-            dm.xpos[:] = d.xpos
-            dm.xmat[:] = d.xmat
-            mujoco.mj_collision(self._mon_m, dm)
-            hit = bool(dm.ncon) and bool((dm.contact.dist < -SELF_COLLISION_DEPTH).any())
-        self._mon_key, self._mon_self = self._nstep, hit
-        return hit
 
     # ------------------------------------------------------------------------------------------
     # the backend primitives of PhysicsWorld
@@ -771,7 +745,7 @@ class MuJoCoWorld(PhysicsWorld):
         return bool(self._flags() & _F_ROBOT_TABLE)
 
     def self_collision(self) -> bool:
-        return self._self_collision()
+        return bool(self._flags() & _F_SELF)
 
     def apply_perturbation(self, p: Perturbation) -> None:
         m, d = self.m, self.d
@@ -866,10 +840,11 @@ class MuJoCoWorld(PhysicsWorld):
         return f"mujoco {mujoco_version()}"
 
     def close(self) -> None:
-        self.m = self.d = self._mon_m = self._mon_d = None
+        self.m = self.d = None
 
 
-_F_TOUCH, _F_ROBOT_OBJ, _F_ROBOT_TABLE, _F_OBJ_TABLE, _F_OBJ_PLANE = 1, 2, 4, 8, 16
+_F_TOUCH, _F_ROBOT_OBJ, _F_ROBOT_TABLE, _F_OBJ_TABLE, _F_OBJ_PLANE, _F_SELF = 1, 2, 4, 8, 16, 32
+_F_ROBOT_ROBOT = 64
 _PAIR_FLAGS = ((TOUCH | OBJECT, _F_TOUCH), (ROBOT | OBJECT, _F_ROBOT_OBJ), (ROBOT | TABLE, _F_ROBOT_TABLE),
                (OBJECT | TABLE, _F_OBJ_TABLE), (OBJECT | PLANE, _F_OBJ_PLANE))
 _FLAG_OF_PAIR = np.zeros(32, np.int64)
@@ -878,6 +853,8 @@ for _pc in range(32):
     for _mask, _bit in _PAIR_FLAGS:
         if _pc & _mask == _mask:
             _FLAG_OF_PAIR[_pc] |= _bit
+    if _pc & ROBOT and not _pc & (OBJECT | TABLE | PLANE):
+        _FLAG_OF_PAIR[_pc] |= _F_ROBOT_ROBOT
 
 
 def _wxyz_to_xyzw(q) -> np.ndarray:
