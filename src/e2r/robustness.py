@@ -368,9 +368,7 @@ def parse_criteria(text: str | list[str] | None) -> list[str]:
 
 
 def _physics_version(task) -> dict:
-    from e2r.task import backend_version
-
-    from e2r.task import physics_revision
+    from e2r.task import backend_version, physics_revision
 
     return {"backend": task.backend, "version": backend_version(task.backend), "sim": task.sim.to_dict(),
             "physics_revision": physics_revision(task.backend)}
