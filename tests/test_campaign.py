@@ -120,19 +120,29 @@ def test_a_signal_to_compare_alone_checkpoints_its_running_runs(tmp_path, sig):
     import time
 
     out = tmp_path / "c"
+    # SIGINT at its default: a shell's background job (CI) inherits it ignored, and Python then
+    # never raises KeyboardInterrupt
     proc = subprocess.Popen([sys.executable, "-m", "e2r.cli", "compare", "--algos", "random", "--seeds", "2",
                              "--budget", "100000", "--set", "mu=4", "--set", "lambda_=4", "--jobs", "2",
                              "--no-progress", "--no-report", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     runs = [run_dir(out, "kuka_claw", "pb_mug", "random", s) for s in (0, 1)]
-    deadline = time.time() + 300
-    while not all((d / "metrics.jsonl").exists() and len((d / "metrics.jsonl").read_text().splitlines()) >= 2
-                  for d in runs):
-        assert proc.poll() is None, proc.stderr.read()
-        assert time.time() < deadline, "the runs did not start"
-        time.sleep(0.05)
-    proc.send_signal(getattr(signal, sig))
-    _, err = proc.communicate(timeout=120)
+    try:
+        deadline = time.time() + 300
+        while not all((d / "metrics.jsonl").exists() and len((d / "metrics.jsonl").read_text().splitlines()) >= 2
+                      for d in runs):
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.time() < deadline, "the runs did not start"
+            time.sleep(0.05)
+        proc.send_signal(getattr(signal, sig))
+        _, err = proc.communicate(timeout=120)
+        alive = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.strip()
+    finally:  # never leave a 100,000-rollout campaign running, whatever failed
+        if proc.poll() is None:
+            proc.kill()
+        subprocess.run(["pkill", "-9", "-f", str(out)], capture_output=True)
+    assert alive == "", "a run kept running after the compare stopped"
     assert proc.returncode == 130, err
     assert "interrupted; finished runs are kept and the others checkpointed" in err and "Traceback" not in err
     for d in runs:
@@ -141,5 +151,3 @@ def test_a_signal_to_compare_alone_checkpoints_its_running_runs(tmp_path, sig):
         assert "interrupted twice" not in log  # one signal each, not two
         summary = json.loads((d / "summary.json").read_text())
         assert (d / "checkpoint.npz").exists() and not summary["finished"] and summary["rollouts"] < 100000
-    ps = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
-    assert ps.stdout.strip() == "", "a run kept running after the compare stopped"
