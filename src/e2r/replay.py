@@ -148,7 +148,7 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     if gif is not None:
         _pil()  # fail before simulating when Pillow is missing
     task = make_task(robot, obj, assets=assets, sim=backend)
-    warn_if_other_system(d, task, "the grasp is")
+    warn_if_other_system(d, task.describe(), "the grasp is")
     genome = genomes[index]
     if genome.shape != (task.genome_dim,):
         raise E2RError(f"the repertoire in {d} holds genomes of shape {genome.shape}, but {robot} takes "

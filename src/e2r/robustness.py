@@ -428,7 +428,7 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     from e2r.rundir import warn_if_other_system
 
     task = make_task(robot, obj, backend=backend or run_backend(run_dir))
-    warn_if_other_system(run_dir, task, "its successes are")
+    warn_if_other_system(run_dir, task.describe(), "its successes are")
     meta = {"format": FORMAT, "robot": robot, "object": obj, "seed": int(seed), "sample": sample,
             "repertoire_n": n_rep, "settings": s.to_dict(), "physics": _physics_version(task),
             "confidence": CONFIDENCE, "robust_threshold": ROBUST,

@@ -94,9 +94,9 @@ def check_same_system(run_dir: str | Path, then: dict, now: dict, fix: str) -> N
                        f"{g_now} now (a model or mesh changed): results would mix two geometries; {fix}")
 
 
-def warn_if_other_system(run_dir: str | Path, task, what: str = "its grasps are") -> str | None:
+def warn_if_other_system(run_dir: str | Path, now: dict, what: str = "its grasps are") -> str | None:
     """For commands that re-simulate a run's genomes (replay, export, view, robustness): when the run
-    was recorded on another simulated system than ``task`` (a GraspTask) simulates, print one
+    was recorded on another simulated system than ``now`` (a ``GraspTask.describe()``), print one
     warning line to stderr and return it (None when the system is the same or unrecorded)."""
     import sys
 
@@ -104,10 +104,9 @@ def warn_if_other_system(run_dir: str | Path, task, what: str = "its grasps are"
     if not then:
         return None
     try:
-        check_same_system(run_dir, then, task.describe(), "re-run the run with this e2r")
+        check_same_system(run_dir, then, now, "re-run the run with this e2r")
     except E2RError as exc:
         msg = f"e2r: warning: {exc}; {what} re-simulated on this e2r's system and may not reproduce"
         print(msg, file=sys.stderr)
         return msg
     return None
-

@@ -164,7 +164,7 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
     from e2r.rundir import warn_if_other_system
 
     task = make_task(robot, obj, sim=backend)
-    warn_if_other_system(d, task)
+    warn_if_other_system(d, task.describe())
     if rep.genome.shape[1] != task.genome_dim:
         raise E2RError(f"the repertoire in {d} holds genomes of {rep.genome.shape[1]} genes, but {robot} takes "
                        f"{task.genome_dim}: it belongs to another robot or e2r version")

@@ -294,9 +294,10 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
     t0 = time.perf_counter()
     task = make_task(runs[0].robot, runs[0].object, sim=runs[0].backend)
     if animate:  # animations re-run grasps: say once when the runs were made on another system
+        now = task.describe()
         for e in runs:
             if (e.robot, e.object) == (runs[0].robot, runs[0].object) and \
-                    warn_if_other_system(e.path, task, "the animated grasps are"):
+                    warn_if_other_system(e.path, now, "the animated grasps are"):
                 break
     world = view = task.world
     try:
