@@ -228,7 +228,7 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
     failures: list[dict] = []
     live: set = set()  # the running e2r run processes, to pass an interrupt on to
     lock = threading.Lock()
-    stopping = [False]
+    stopping = threading.Event()
 
     def one(item) -> tuple[tuple, int, float, str]:
         robot, obj, algo, seed, d, state = item
@@ -237,7 +237,7 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
         with open(d / "stderr.log", "ab") as err:
             start = err.tell()
             with lock:
-                if stopping[0]:
+                if stopping.is_set():
                     raise KeyboardInterrupt
                 # in a process group of its own: a Ctrl-C reaches this process only, which passes it on
                 # once (a run interrupted twice stops without its last generation)
@@ -286,7 +286,7 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
             # a SIGINT sent to this process alone (kill -INT, a scheduler) reaches no run: pass it on,
             # so that each run checkpoints and stops as on Ctrl-C; the pool then waits for them
             with lock:
-                stopping[0] = True
+                stopping.set()
                 for proc in live:
                     proc.send_signal(signal.SIGINT)
             for fut in futures:
