@@ -13,21 +13,16 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 from e2r.metrics import mann_whitney, wilson_interval
+from e2r.rundir import read_run
 
 
 def read(d: Path) -> tuple[str, dict[str, list[dict]]]:
-    camp = json.loads((d / "campaign.json").read_text()) if (d / "campaign.json").exists() else {}
-    extra = " ".join(str(a) for a in camp.get("run_args", camp.get("extra_args", [])))
     rows = [r for r in csv.DictReader((d / "runs.csv").open()) if r["status"] == "ok"]
-    sim = "mujoco" if "mujoco" in extra else None
-    if sim is None and rows:
-        cfg = json.loads((d / rows[0]["dir"] / "config.json").read_text())
-        sim = cfg.get("run", {}).get("sim") or cfg.get("task", {}).get("backend") or "pybullet"
+    sim = read_run(d / rows[0]["dir"]).backend if rows else None
     by: dict[str, list[dict]] = {}
     for r in rows:
         by.setdefault(r["algo"], []).append(r)

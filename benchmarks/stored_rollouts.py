@@ -8,25 +8,41 @@ when it succeeds with the stored t_touch and b1. This is how a deliberate change
 system (a physics revision) is judged on stored rollouts; random rollouts: backend_parity.py.
 Prints one line per run (stored, still successes, bit-identical), the totals per algorithm and overall.
 """
-import sys, json, numpy as np
+
+from __future__ import annotations
+
+import sys
 from pathlib import Path
-from e2r import make_task, load_repertoire
-root = Path(sys.argv[1])
-tasks = {}
-tot = succ = ident = 0
-per = {}
-for cfg in sorted(root.glob("runs/*/*/*/s*/config.json")):
-    d = cfg.parent
-    rep = load_repertoire(d)
-    if not len(rep): continue
-    run = json.loads(cfg.read_text())["run"]
-    key = (run["robot"], run["object"], run.get("sim") or "pybullet")
-    if key not in tasks: tasks[key] = make_task(key[0], key[1], sim=key[2])
-    out = tasks[key].evaluate(np.asarray(rep.genome))
-    same = out.success & (out.t_touch == rep.t_touch) & np.all(out.b1 == rep.b1, axis=1)
-    a = d.relative_to(root / "runs").parts[2]
-    s = per.setdefault(a, [0, 0, 0]); s[0] += len(rep); s[1] += int(out.success.sum()); s[2] += int(same.sum())
-    tot += len(rep); succ += int(out.success.sum()); ident += int(same.sum())
-    print(d.relative_to(root), len(rep), int(out.success.sum()), int(same.sum()), flush=True)
-print("per algo (stored, still success, bit-identical):", per)
-print(f"total {tot} stored, {succ} still succeed ({100*succ/tot:.1f} %), {ident} bit-identical")
+
+import numpy as np
+
+from e2r import load_repertoire, make_task
+from e2r.rundir import read_run
+
+
+def main() -> None:
+    root = Path(sys.argv[1])
+    tasks = {}
+    per: dict[str, list[int]] = {}
+    for cfg in sorted(root.glob("runs/*/*/*/s*/config.json")):
+        rec = read_run(cfg.parent)
+        rep = load_repertoire(rec.path)
+        if not len(rep):
+            continue
+        key = (rec.robot, rec.object, rec.backend)
+        if key not in tasks:
+            tasks[key] = make_task(rec.robot, rec.object, sim=rec.backend)
+        out = tasks[key].evaluate(np.asarray(rep.genome))
+        same = out.success & (out.t_touch == rep.t_touch) & np.all(out.b1 == rep.b1, axis=1)
+        row = [len(rep), int(out.success.sum()), int(same.sum())]
+        acc = per.setdefault(str(rec.config["run"].get("algo", "?")), [0, 0, 0])
+        for k in range(3):
+            acc[k] += row[k]
+        print(rec.path.relative_to(root), *row, flush=True)
+    tot, succ, ident = (sum(v[k] for v in per.values()) for k in range(3))
+    print("per algo (stored, still success, bit-identical):", per)
+    print(f"total {tot} stored, {succ} still succeed ({100 * succ / max(tot, 1):.1f} %), {ident} bit-identical")
+
+
+if __name__ == "__main__":
+    main()
