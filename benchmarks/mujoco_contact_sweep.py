@@ -32,7 +32,8 @@ ROBOTS = ("baxter_2f", "kuka_allegro", "kuka_claw")
 OBJECTS = ("apple", "chips_can", "gelatin_box", "mug", "power_drill", "pb_mug")
 
 REV1 = dict(condim=4, spin_rolling="fixed", torsional_friction=0.03, rolling_friction=0.0, noslip_iterations=0,
-            solref=(0.02, 1.0), solimp=(0.9, 0.95, 0.001, 0.5, 2.0), impratio=1.0, substeps=1, contact_margin=0.0)
+            solref=(0.02, 1.0), solimp=(0.9, 0.95, 0.001, 0.5, 2.0), impratio=1.0, substeps=1, contact_margin=0.0,
+            sleep=False)
 """The MuJoCo settings of physics revision 1 (condim 4, torsional 0.03 m on every contact of the
 object, MuJoCo's default solref/solimp, no noslip): every named setting below changes these."""
 
@@ -85,6 +86,9 @@ SETTINGS: dict[str, dict] = {
     "rev2_stride4": dict(REV2, stride=4),
     "rev2_stride2_norefsafe": dict(REV2, stride=2, refsafe=False),
     "rev2_stride2_norefsafe_solref017": dict(REV2, stride=2, refsafe=False, solref=(0.017, 1.0)),
+    # physics revision 4: revision 2's contact settings (3's self-collision pairs are code) and sleeping
+    "rev4_sleep": dict(REV2, sleep=True),
+    "rev4_sleep_tol1e-4": dict(REV2, sleep=True, sleep_tolerance=1e-4),
 }
 
 

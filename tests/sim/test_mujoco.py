@@ -404,3 +404,29 @@ def test_self_collision_is_detected_and_never_pushes(mj_claw, claw_genomes):
     w.rollout_one(g[0], on_step=hook)
     assert seen and min(dist for dist, _ in seen) < -1e-3  # penetrating pairs were detected ...
     assert not any(active for _, active in seen)  # ... and none was ever an active contact
+
+
+def test_a_sleeping_object_rests_on_the_table_and_every_restore_wakes_it(mj_claw):
+    """Physics revision 4 lets a resting object sleep (MuJoCo's mjENBL_SLEEP): its table contacts are
+    then not computed, yet it is still on the table for the rollout's logic; which trees sleep is not
+    in MuJoCo's state, so a restore wakes everything and outcomes stay bit-identical."""
+    from e2r.physics.mujoco import SETTINGS, TABLE, OBJECT
+
+    assert SETTINGS.sleep
+    w = mj_claw.world
+    ob = w._obj_body
+    g = np.random.default_rng(5).uniform(-1, 1, (3, mj_claw.genome_dim))
+    before = mj_claw.evaluate(g)
+    w.reset()
+    assert w.d.body_awake[ob] == mujoco.mjtSleepState.mjS_AWAKE
+    w.step(int(0.5 / w.sim.time_step))  # the robot holds its initial pose: the object falls asleep
+    assert w.d.body_awake[ob] == mujoco.mjtSleepState.mjS_ASLEEP
+    codes = w._gcode[w.d.contact.geom[:w.d.ncon]]
+    assert not ((codes[:, 0] | codes[:, 1]) == (OBJECT | TABLE)).any()  # no table contact computed ...
+    assert w.object_on_table() and w.object_supported()  # ... and still on the table
+    assert w.contact_flags()[3]
+    w.restore()
+    assert (w.d.body_awake[ob] == mujoco.mjtSleepState.mjS_AWAKE)
+    after = mj_claw.evaluate(g)
+    for name in ("valid", "touched", "t_touch", "b1", "b4", "b5", "lift", "ee_path", "self_collision", "success"):
+        np.testing.assert_array_equal(getattr(before, name), getattr(after, name))

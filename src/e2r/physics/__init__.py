@@ -13,7 +13,7 @@ BACKENDS = ("pybullet", "mujoco")
 """Backend names, as for ``--sim`` and ``sim = ...`` in a run's TOML; the first is the default."""
 DEFAULT_BACKEND = BACKENDS[0]
 
-PHYSICS_REVISION: dict[str, int] = {"pybullet": 2, "mujoco": 3}
+PHYSICS_REVISION: dict[str, int] = {"pybullet": 2, "mujoco": 4}
 """Revision of e2r's own simulated system per backend (world building, reset, contact handling):
 bumped by every deliberate change that can alter an outcome, recorded in config.json and
 summary.json, and never mixed on resume. PyBullet 1: up to issue 13; 2: the reset's collision pass
@@ -23,7 +23,10 @@ robot-contact solref 0.0085 s, the pack's spinning friction as torsional frictio
 MuJoCo 3: the self-collision pairs never push (margin -1 m, gap 1.01 m), so that touching robot
 links pass through each other as in PyBullet (at revision 2, margin 0 and gap 1 cm, a penetrating
 pair was an active frictionless contact until the 1 mm that makes a rollout invalid); detection is
-unchanged. A run directory without the field was made at revision 1."""
+unchanged. MuJoCo 4: a resting object sleeps (MuJoCo's mjENBL_SLEEP, tolerance 1e-3) until
+something awake touches it, so its table contacts are not solved while the robot approaches (1.7-1.9x
+less CPU per rollout); the settle runs without it and every restore wakes everything
+(docs/mujoco.md). A run directory without the field was made at revision 1."""
 
 
 def check_backend(name: str) -> str:

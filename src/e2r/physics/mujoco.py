@@ -77,6 +77,13 @@ class MuJoCoSettings:
     kicks (an apple at rest on the table: 5 rad/s out of nothing with a torsional coefficient of
     0.03 m), which is how the claw lost its grasps in revision 1 (docs/mujoco.md)."""
     tolerance: float = 1e-8
+    sleep: bool = True
+    """MuJoCo's sleeping (``mjENBL_SLEEP``): a resting object falls asleep and its table contacts are
+    not computed until something awake touches it; the robot (actuated) never sleeps. The settle runs
+    without it (the same settled state), every restore wakes everything. Physics revision 4 (off:
+    revision 3's outcomes)."""
+    sleep_tolerance: float = 1e-3
+    """MuJoCo's ``sleep_tolerance``: the velocity below which a tree may fall asleep."""
     condim: int = 4
     """Of the object's contacts (with the robot, the table, the floor): 3: sliding friction only;
     4: plus torsional friction (a single contact point then resists spinning, as a PyBullet contact
@@ -347,6 +354,7 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
     opt.ls_iterations = st.ls_iterations
     opt.noslip_iterations = st.noslip_iterations
     opt.tolerance = st.tolerance
+    opt.sleep_tolerance = st.sleep_tolerance  # acts only with the flag, set after the settle
     if not st.refsafe:
         opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
     f_obj = model.obj.friction
@@ -626,6 +634,9 @@ class MuJoCoWorld(PhysicsWorld):
         self._nstep = 0
         self._restored = False
         self._settle()
+        self._sleep = bool(st.sleep)
+        if self._sleep:
+            m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self._state = np.empty(mujoco.mj_stateSize(m, self._spec_state))
         mujoco.mj_getState(m, d, self._state, self._spec_state)
 
@@ -675,6 +686,8 @@ class MuJoCoWorld(PhysicsWorld):
             m.dof_damping[:] = damp
             self._obj_mu_now = self._obj_mu
             self._perturbed = False
+        if self._sleep:  # which trees sleep is not in the state: wake everything, as after the settle
+            mujoco.mj_resetData(m, d)
         mujoco.mj_setState(m, d, self._state, self._spec_state)
         self._target[:self._n_arm] = self.robot_spec.initial_arm
         self._target[self._n_arm:self._n_arm + self._n_grip] = self._g_open
@@ -735,11 +748,27 @@ class MuJoCoWorld(PhysicsWorld):
         R = d.xmat[b].reshape(3, 3)
         return self._obj_irot @ (R.T @ (np.asarray(point_world) - d.xpos[b])) + self._obj_ipos
 
+    def _support(self) -> int:
+        """The contact flags, with the object's table and floor contacts also when it sleeps."""
+        f = self._flags()
+        if self._sleep and self.d.body_awake[self._obj_body] == _ASLEEP:
+            # a sleeping object's contacts with the static table and floor are not computed: detect
+            # them with sleeping off (contacts only; the next mj_step recomputes d.contact anyway)
+            m, d = self.m, self.d
+            m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+            try:
+                mujoco.mj_collision(m, d)
+            finally:
+                m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+            self._scan_key = -1  # d.contact changed: scan it anew
+            f = self._flags()
+        return f
+
     def object_supported(self) -> bool:
-        return bool(self._flags() & (_F_OBJ_TABLE | _F_OBJ_PLANE))
+        return bool(self._support() & (_F_OBJ_TABLE | _F_OBJ_PLANE))
 
     def object_on_table(self) -> bool:
-        return bool(self._flags() & _F_OBJ_TABLE)
+        return bool(self._support() & _F_OBJ_TABLE)
 
     def robot_table_contact(self) -> bool:
         return bool(self._flags() & _F_ROBOT_TABLE)
@@ -815,7 +844,7 @@ class MuJoCoWorld(PhysicsWorld):
             mujoco.mj_fwdPosition(self.m, self.d)  # derived quantities only; the next mj_step redoes them
             self._restored = False
             self._nstep += 1  # invalidates the caches of the stale contacts
-        f = self._flags()
+        f = self._support()
         return bool(f & _F_TOUCH), bool(f & _F_ROBOT_OBJ), bool(f & _F_ROBOT_TABLE), bool(f & _F_OBJ_TABLE)
 
     def mirror_into(self, view) -> None:
@@ -845,6 +874,7 @@ class MuJoCoWorld(PhysicsWorld):
 
 _F_TOUCH, _F_ROBOT_OBJ, _F_ROBOT_TABLE, _F_OBJ_TABLE, _F_OBJ_PLANE, _F_SELF = 1, 2, 4, 8, 16, 32
 _F_ROBOT_ROBOT = 64
+_ASLEEP = int(mujoco.mjtSleepState.mjS_ASLEEP) if mujoco is not None else -1
 _PAIR_FLAGS = ((TOUCH | OBJECT, _F_TOUCH), (ROBOT | OBJECT, _F_ROBOT_OBJ), (ROBOT | TABLE, _F_ROBOT_TABLE),
                (OBJECT | TABLE, _F_OBJ_TABLE), (OBJECT | PLANE, _F_OBJ_PLANE))
 _FLAG_OF_PAIR = np.zeros(32, np.int64)
