@@ -515,7 +515,9 @@ def build_spec(model: SceneModel, robot: RobotSpec, obj: ObjectSpec, sim: SimCon
         a.name = f"a{j}"
         a.target = f"j{j}"
         a.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        # force = kv (v* - v) with |v*| <= v_max: a stalled joint pushes with exactly the pack's force
+        # force = kv (v* - v) with |v*| <= v_max: a stalled joint pushes with f |v*| / v_max, the pack's
+        # force only when its target is v_max tau or more away (PyBullet's motor constraint pushes with up
+        # to f whenever it is stalled short of its target: a softer grip here, docs/robustness.md)
         a.set_to_velocity(kv=f / v)
         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.ctrlrange = [-v, v]
