@@ -635,6 +635,7 @@ class MuJoCoWorld(PhysicsWorld):
         self._scan_key = -1
         self._nstep = 0
         self._restored = False
+        self._sleep = False  # the settle runs awake: revision 3's settled state
         self._settle()
         self._sleep = bool(st.sleep)
         if self._sleep:
