@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import re
 import time
 from pathlib import Path
 
@@ -35,12 +36,25 @@ PAIRS = "kuka_claw:pb_mug,baxter_2f:mug,kuka_allegro:apple"
 
 
 def parse_changes(text: str) -> dict:
-    """``'sleep=true,sleep_tolerance=1e-4'`` -> ``{'sleep': True, 'sleep_tolerance': 0.0001}``."""
+    """``'sleep=true,sleep_tolerance=1e-4'`` -> ``{'sleep': True, 'sleep_tolerance': 0.0001}``; a
+    SystemExit with one line for an unknown name or a value that is not a Python literal."""
+    import dataclasses
+
+    from e2r.physics.mujoco import MuJoCoSettings
+
+    known = {f.name for f in dataclasses.fields(MuJoCoSettings)} | {"offset"}
     out: dict = {}
-    for item in filter(None, (t.strip() for t in text.split(","))):
-        name, _, value = item.partition("=")
-        v = {"true": "True", "false": "False"}.get(value.strip().lower(), value.strip())
-        out[name.strip()] = ast.literal_eval(v)
+    for item in filter(None, (t.strip() for t in re.split(r",(?![^()]*\))", text))):  # not inside ( )
+        name, _, value = (x.strip() for x in item.partition("="))
+        if name not in known:
+            raise SystemExit(f"mujoco_change: unknown setting {name!r}; give MuJoCoSettings fields "
+                             f"({', '.join(sorted(known))}) as name=value")
+        v = {"true": "True", "false": "False"}.get(value.lower(), value)
+        try:
+            out[name] = ast.literal_eval(v)
+        except (ValueError, SyntaxError):
+            raise SystemExit(f"mujoco_change: {item!r}: the value is not a number, true/false or a "
+                             "tuple; write e.g. sleep=true or solref=(0.01,1.0)") from None
     return out
 
 
@@ -84,32 +98,38 @@ def random_pair(robot: str, obj: str, kws: dict[str, dict], n: int, seed: int) -
             t0 = time.process_time()
             outs[k].append(ws[k].evaluate(g[i:i + 1], i))
             cpu[k] += time.process_time() - t0
+    from e2r.outcome import Outcomes
+
+    o = {k: Outcomes.concatenate(v) for k, v in outs.items()}
     rows = []
-    cols = {}
     for k in names:
-        o = outs[k]
-        valid = np.array([x.valid[0] for x in o])
-        moved = np.array([x.valid[0] and np.linalg.norm(x.b1[0] - np.asarray(ws[k].info.rest_position)) > 0.01 for x in o])
-        cols[k] = dict(touched=sum(bool(x.touched[0]) for x in o), self_coll=sum(bool(x.self_collision[0]) for x in o),
-                       moved=int(moved.sum()), success=sum(bool(x.success[0]) for x in o), valid=int(valid.sum()))
-        rows.append(f"| {robot} | {obj} | {k} | {n} | {cols[k]['valid']} | {cols[k]['touched']} | "
-                    f"{cols[k]['self_coll']} | {cols[k]['moved']} | {cols[k]['success']} | "
+        x = o[k]
+        moved = x.valid & (np.linalg.norm(x.b1 - np.asarray(ws[k].info.rest_position), axis=1) > 0.01)
+        rows.append(f"| {robot} | {obj} | {k} | {n} | {int(x.valid.sum())} | {int(x.touched.sum())} | "
+                    f"{int(x.self_collision.sum())} | {int(moved.sum())} | {int(x.success.sum())} | "
                     f"{1000 * cpu[k] / n:.0f} |")
     a, b = names
-    differ = 0
-    for x, y in zip(outs[a], outs[b]):
-        same = (x.valid[0] == y.valid[0] and x.touched[0] == y.touched[0] and x.t_touch[0] == y.t_touch[0]
-                and x.success[0] == y.success[0]
-                and (not x.valid[0] or np.linalg.norm(x.b1[0] - y.b1[0]) <= 1e-3))
-        differ += not same
+    x, y = o[a], o[b]
+    b1_same = ~x.valid | (np.linalg.norm(x.b1 - y.b1, axis=1) <= 1e-3)
+    same = (x.valid == y.valid) & (x.touched == y.touched) & (x.t_touch == y.t_touch) & (x.success == y.success) & b1_same
+    differ = int((~same).sum())
     rows.append(f"| {robot} | {obj} | {b} vs {a} | | differ: {differ} / {n} | | | | | CPU ratio {cpu[a] / cpu[b]:.2f}x |")
     task.close()
     return "\n".join(rows)
 
 
+def held_row(label: str, ws: dict, g: np.ndarray, tot: dict) -> str:
+    """A Markdown row: ``label``, the number of genomes ``g`` and how many succeed under each setting
+    of ``ws``; adds those counts to ``tot`` (and the genome count to ``tot['n']``)."""
+    held = {k: int(w.evaluate(g).success.sum()) for k, w in ws.items()}
+    for k, v in held.items():
+        tot[k] = tot.get(k, 0) + v
+    tot["n"] = tot.get("n", 0) + len(g)
+    return f"| {label} | {len(g)} | " + " | ".join(str(v) for v in held.values()) + " |"
+
+
 def stored(kws: dict[str, dict], fixtures: Path) -> None:
-    tot = {k: 0 for k in kws}
-    n_all = 0
+    tot: dict = {}
     for robot in ("baxter_2f", "kuka_allegro", "kuka_claw"):
         with np.load(fixtures / f"{robot}_grasps_mujoco.npz") as d:
             data = {k[:-len("_success")]: d[k] for k in d.files if k.endswith("_success")}
@@ -117,37 +137,24 @@ def stored(kws: dict[str, dict], fixtures: Path) -> None:
             if not len(g):
                 continue
             task, ws = worlds(robot, obj, kws)
-            held = {k: int(w.evaluate(g).success.sum()) for k, w in ws.items()}
-            for k in held:
-                tot[k] += held[k]
-            n_all += len(g)
-            print(f"| {robot} | {obj} | {len(g)} | " + " | ".join(str(held[k]) for k in kws) + " |", flush=True)
+            print(held_row(f"{robot} | {obj}", ws, g, tot), flush=True)
             task.close()
-    print(f"| all | | {n_all} | " + " | ".join(str(tot[k]) for k in kws) + " |", flush=True)
+    print(f"| all | | {tot.get('n', 0)} | " + " | ".join(str(tot.get(k, 0)) for k in kws) + " |", flush=True)
 
 
-def stored_runs(kws: dict[str, dict], root: Path) -> None:
-    from e2r import load_repertoire
-    from e2r.rundir import read_run
+def runs(kws: dict[str, dict], root: Path) -> None:
+    from stored_rollouts import stored_runs  # benchmarks/stored_rollouts.py: the same runs it replays
 
-    tot = {k: 0 for k in kws}
-    n_all = 0
+    tot: dict = {}
     cache: dict = {}
-    for cfg in sorted(root.rglob("config.json")):  # a campaign folder or run folders
-        rec = read_run(cfg.parent)
-        rep = load_repertoire(rec.path)
-        if rec.backend != "mujoco" or not len(rep):
+    for rec, rep in stored_runs(root, "**/config.json"):  # a campaign folder or run folders
+        if rec.backend != "mujoco":
             continue
         key = (rec.robot, rec.object)
         if key not in cache:
             cache[key] = worlds(rec.robot, rec.object, kws)
-        g = np.asarray(rep.genome)
-        held = {k: int(w.evaluate(g).success.sum()) for k, w in cache[key][1].items()}
-        for k in held:
-            tot[k] += held[k]
-        n_all += len(g)
-        print(f"| {rec.path.relative_to(root)} | {len(g)} | " + " | ".join(str(held[k]) for k in kws) + " |", flush=True)
-    print(f"| all | {n_all} | " + " | ".join(str(tot[k]) for k in kws) + " |", flush=True)
+        print(held_row(str(rec.path.relative_to(root)), cache[key][1], np.asarray(rep.genome), tot), flush=True)
+    print(f"| all | {tot.get('n', 0)} | " + " | ".join(str(tot.get(k, 0)) for k in kws) + " |", flush=True)
     for task, _ in cache.values():
         task.close()
 
@@ -179,7 +186,7 @@ def main() -> None:
         stored(kws, args.fixtures)
     for root in args.runs:
         print(f"\n| run ({root}) | successes | held A | held B |\n|---|---|---|---|")
-        stored_runs(kws, root)
+        runs(kws, root)
 
 
 if __name__ == "__main__":

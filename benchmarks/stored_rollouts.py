@@ -20,15 +20,21 @@ from e2r import load_repertoire, make_task
 from e2r.rundir import read_run
 
 
+def stored_runs(root: Path, pattern: str = "runs/*/*/*/s*/config.json"):
+    """(run record, repertoire) of every run under ``root`` (its config.json matching ``pattern``; the
+    default: a campaign's runs) whose repertoire holds a success, in path order."""
+    for cfg in sorted(root.glob(pattern)):
+        rec = read_run(cfg.parent)
+        rep = load_repertoire(rec.path)
+        if len(rep):
+            yield rec, rep
+
+
 def main() -> None:
     root = Path(sys.argv[1])
     tasks = {}
     per: dict[str, list[int]] = {}
-    for cfg in sorted(root.glob("runs/*/*/*/s*/config.json")):
-        rec = read_run(cfg.parent)
-        rep = load_repertoire(rec.path)
-        if not len(rep):
-            continue
+    for rec, rep in stored_runs(root):
         key = (rec.robot, rec.object, rec.backend)
         if key not in tasks:
             tasks[key] = make_task(rec.robot, rec.object, sim=rec.backend)
