@@ -9,8 +9,8 @@ import pytest
 from e2r.cli import main
 from e2r.errors import E2RError
 from e2r.repertoire import FORMAT, load_repertoire
-from e2r.robustness import (DEFAULT_TRIALS, Settings, _save, draw, farthest_point_sampling, parse_criteria,
-                            parse_trials, select)
+from e2r.robustness import (DEFAULT_TRIALS, Settings, _save, arm_noise_note, draw, farthest_point_sampling,
+                            parse_criteria, parse_trials, select)
 
 
 
@@ -67,6 +67,14 @@ def test_draws_are_per_trial_and_as_the_authors():
     assert draw(s, robot, 0, 3, "shake", 0) is None and draw(s, robot, 0, 3, "open", 1) is not None
     xy = np.array([draw(s, robot, 0, g, "osdr", 0).object_offset[:2] for g in range(400)])
     assert 0.0045 < xy.std() < 0.0055  # sigma 5 mm
+
+
+def test_the_arm_noise_note_names_the_noisy_criteria_on_mujoco_only():
+    """jsdr, mdr and the perturbed shake / open trials (after trial 0) carry the arm noise."""
+    note = arm_noise_note("mujoco", {"osdr": 200, "jsdr": 200, "mdr": 100, "shake": 5, "open": 1})
+    assert note.startswith("e2r: note: jsdr, mdr, shake add") and "--sim pybullet" in note and "\n" not in note
+    assert arm_noise_note("pybullet", {"jsdr": 200, "mdr": 100}) is None
+    assert arm_noise_note("mujoco", {"osdr": 200, "fdr": 50, "shake": 1, "open": 1}) is None
 
 
 def test_bad_input_one_line(tmp_path, capsys):

@@ -374,6 +374,21 @@ def _physics_version(task) -> dict:
             "physics_revision": physics_revision(task.backend)}
 
 
+def arm_noise_note(backend: str, trials: dict[str, int]) -> str | None:
+    """One line for stderr when ``trials`` (criterion -> trials) will add the arm-target noise on
+    MuJoCo (``jsdr``, ``mdr``, and the perturbed ``shake`` / ``open`` trials after the first): there a
+    grasp is far more fragile under that noise than on PyBullet, because of the 1/240 s step
+    (docs/robustness.md, "Arm noise and the time step"). None otherwise."""
+    if backend != "mujoco":
+        return None
+    noisy = [c for c, n in trials.items() if c in ("jsdr", "mdr") or (c in ("shake", "open") and int(n) > 1)]
+    if not noisy:
+        return None
+    return (f"e2r: note: {', '.join(noisy)} add the authors' arm-target noise, under which grasps are far more "
+            "fragile on MuJoCo (1/240 s steps) than on PyBullet (docs/robustness.md, 'Arm noise and the time "
+            "step'); add --sim pybullet to score them on the reference simulator")
+
+
 def run_backend(run_dir: Path) -> str | None:
     """The physics backend a run used (its config.json), None when it has no readable one."""
     from e2r.rundir import read_run
@@ -429,6 +444,9 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
 
     task = make_task(robot, obj, backend=backend or run_backend(run_dir))
     warn_if_other_system(run_dir, task.describe(), "its successes are")
+    note = arm_noise_note(task.backend, want)
+    if note:
+        print(note, file=sys.stderr)
     meta = {"format": FORMAT, "robot": robot, "object": obj, "seed": int(seed), "sample": sample,
             "repertoire_n": n_rep, "settings": s.to_dict(), "physics": _physics_version(task),
             "confidence": CONFIDENCE, "robust_threshold": ROBUST,

@@ -124,3 +124,32 @@ def test_a_selection_draws_what_its_grasps_drew_in_their_run(tmp_path, claw_task
     assert np.array_equal(a["osdr_trials"][0], b["osdr_trials"][row])
     # the same offsets were drawn: the authors' weighted OSDR (sum of the passed trials' offset norms) agrees
     assert a["osdr_k"][0] > 0 and a["osdr_weighted"][0] == b["osdr_weighted"][row]
+
+
+def test_mujoco_scores_on_mujoco_and_says_so_for_the_arm_noise(tmp_path, capsys):
+    """A MuJoCo run is scored on MuJoCo (its config's backend), the file records that physics, a
+    squeeze grasp that holds under object-pose noise scores high there, and the arm-noise note is
+    printed once: the criteria run, with the scores they give."""
+    from e2r import make_task
+    from e2r.robustness import load_robustness
+
+    task = make_task("baxter_2f", "gelatin_box", backend="mujoco")
+    with np.load(FIXTURES / "baxter_2f_grasps_mujoco.npz") as z:
+        g = z["gelatin_box_success"][:1]
+    out = task.evaluate(g)
+    assert out.success.all()
+    d = tmp_path / "mj"
+    d.mkdir()
+    archive = SuccessArchive(g.shape[1])
+    archive.add(g, out, np.arange(1), np.zeros(1, np.int64))
+    meta = {"robot": "baxter_2f", "object": "gelatin_box", "algo": "e2r", "seed": 0, "sim": "mujoco"}
+    (d / "config.json").write_text(json.dumps({"run": meta}))
+    save_repertoire(d, archive, meta=meta)
+    task.close()
+    capsys.readouterr()
+    robustness(d, criteria="osdr,jsdr", trials="3", seed=0)
+    err = capsys.readouterr().err
+    assert err.count("e2r: note: jsdr add the authors' arm-target noise") == 1 and "--sim pybullet" in err
+    scores = load_robustness(d)
+    assert scores.meta["physics"]["backend"] == "mujoco"
+    assert (scores["osdr_trials"] >= 0).all() and scores["osdr_k"][0] == 3  # measured 12 / 12 (docs/robustness.md)
