@@ -374,6 +374,14 @@ def _physics_version(task) -> dict:
             "physics_revision": physics_revision(task.backend)}
 
 
+def _changed(then, now) -> str:
+    """``then`` -> ``now`` for a setting; of dicts, only the entries that differ."""
+    if isinstance(then, dict) and isinstance(now, dict):
+        keys = [k for k in dict.fromkeys([*then, *now]) if then.get(k) != now.get(k)]
+        return ", ".join(f"{k} {then.get(k)!r} -> {now.get(k)!r}" for k in keys)
+    return f"{then!r} -> {now!r}"
+
+
 def arm_noise_note(backend: str, trials: dict[str, int]) -> str | None:
     """One line for stderr when ``trials`` (criterion -> trials) will add the arm-target noise on
     MuJoCo (``jsdr``, ``mdr``, and the perturbed ``shake`` / ``open`` trials after the first): there a
@@ -444,9 +452,6 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
 
     task = make_task(robot, obj, backend=backend or run_backend(run_dir))
     warn_if_other_system(run_dir, task.describe(), "its successes are")
-    note = arm_noise_note(task.backend, want)
-    if note:
-        print(note, file=sys.stderr)
     meta = {"format": FORMAT, "robot": robot, "object": obj, "seed": int(seed), "sample": sample,
             "repertoire_n": n_rep, "settings": s.to_dict(), "physics": _physics_version(task),
             "confidence": CONFIDENCE, "robust_threshold": ROBUST,
@@ -459,14 +464,20 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     matrices: dict[str, np.ndarray] = {}
     if old is not None:
         for key in ("robot", "object", "seed", "sample", "settings", "physics"):
-            if old.meta.get(key) != meta[key]:
-                raise E2RError(f"{run_dir}/robustness.json was made with another {key} ({old.meta.get(key)!r}, now "
-                               f"{meta[key]!r}); results cannot be mixed: pass the same settings, or --force to start "
-                               "again")
+            then = old.meta.get(key)
+            if then != meta[key]:
+                hint = "pass the same settings"
+                if key == "physics" and isinstance(then, dict) and then.get("backend") != meta[key]["backend"]:
+                    hint = f"pass --sim {then.get('backend')} to extend them"
+                raise E2RError(f"{run_dir}/robustness.json was made with another {key} ({_changed(then, meta[key])}); "
+                               f"results cannot be mixed: {hint}, or --force to start again")
         if not np.array_equal(old.grasp_index, grasps):
             raise E2RError(f"{run_dir}/robustness.json covers other grasps (the repertoire changed?); use --force")
         for c in old.meta.get("trials", {}):
             matrices[c] = np.asarray(old.arrays[f"{c}_trials"], np.int8)
+    note = arm_noise_note(task.backend, want)
+    if note:
+        print(note, file=sys.stderr)
     for c in crits:  # new criteria, and more trials of old ones
         m = matrices.get(c, np.full((len(grasps), 0), -1, np.int8))
         if m.shape[1] < want[c]:

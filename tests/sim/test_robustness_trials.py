@@ -153,3 +153,9 @@ def test_mujoco_scores_on_mujoco_and_says_so_for_the_arm_noise(tmp_path, capsys)
     scores = load_robustness(d)
     assert scores.meta["physics"]["backend"] == "mujoco"
     assert (scores["osdr_trials"] >= 0).all() and scores["osdr_k"][0] == 3  # measured 12 / 12 (docs/robustness.md)
+    # another backend's trials are not mixed into these: the error names what differs and the fix
+    from e2r.errors import E2RError
+
+    with pytest.raises(E2RError, match=r"another physics \(backend 'mujoco' -> 'pybullet', .*pass --sim mujoco to "
+                                       r"extend them, or --force"):
+        robustness(d, criteria="osdr", trials="3", seed=0, backend="pybullet")
