@@ -1,0 +1,105 @@
+"""Which physics holds a grasp under the authors' arm-target noise (JSDR): backends, MuJoCo settings, noise scales.
+
+    python benchmarks/arm_noise.py [--pairs kuka_claw:apple,baxter_2f:gelatin_box,kuka_allegro:mug]
+                                   [--grasps 3] [--trials 4] [--scales 0.25,1,2] [--seed 0] [--criterion jsdr]
+                                   [--mujoco 'rev:' --mujoco 'substeps4:substeps=4' ...] [--no-pybullet]
+
+The same genomes, the pair's stored MuJoCo scripted grasps (``tests/fixtures/<robot>_grasps_mujoco.npz``,
+the first ``--grasps``), are rolled out unperturbed and then ``--trials`` times per grasp under the
+JSDR perturbation of ``e2r robustness`` (:func:`e2r.robustness.draw`, seed ``--seed``) with its
+noise std scaled by each of ``--scales`` (1: the authors' 0.002 of each joint's half range), on
+PyBullet and on one MuJoCo world per ``--mujoco NAME:CHANGES`` (``MuJoCoSettings`` keyword changes
+from the defaults, as ``benchmarks/mujoco_change.py --b`` reads them; ``NAME:`` alone: the defaults).
+``--criterion osdr|fdr|mdr`` compares another criterion the same way (its position and orientation
+sigmas scaled too; the friction ranges are not). Printed as Markdown rows per pair and physics: nominal successes, successes per scale, and CPU
+seconds per rollout (``time.process_time``, world building excluded). The MuJoCo grasps were derived
+for the default settings: a setting that drops the nominal grasps says so in its first column.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+ROOT = Path(__file__).resolve().parents[1]
+PAIRS = "kuka_claw:apple,baxter_2f:gelatin_box,kuka_allegro:mug"
+
+
+def noisy(settings, robot, criterion: str, scale: float, grasps: int, trials: int, seed: int) -> list:
+    """The ``criterion`` perturbations with the authors' sigmas (arm noise, object position and
+    orientation) times ``scale``, ``trials`` per grasp, grasp-major (friction ranges unscaled)."""
+    from e2r.robustness import draw
+
+    s = replace(settings, joint_noise=settings.joint_noise * scale, position_sigma=settings.position_sigma * scale,
+                rotation_sigma=settings.rotation_sigma * scale)
+    return [draw(s, robot, seed, i, criterion, t) for i in range(grasps) for t in range(trials)]
+
+
+def row(label: str, world, g: np.ndarray, robot, criterion: str, scales: list[float], trials: int, seed: int) -> str:
+    from e2r.robustness import Settings
+
+    t0 = time.process_time()
+    nominal = int(world.evaluate(g).success.sum())
+    cells, n = [], len(g)
+    for s in scales:
+        out = world.evaluate(np.repeat(g, trials, axis=0), noisy(Settings(), robot, criterion, s, len(g), trials, seed))
+        cells.append(f"{int(out.success.sum())} / {n * trials}")
+    cpu = (time.process_time() - t0) / (n + len(scales) * n * trials)
+    return f"| {label} | {nominal} / {n} | " + " | ".join(cells) + f" | {cpu:.3f} |"
+
+
+def main() -> None:
+    from mujoco_change import parse_changes
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", default=PAIRS, help="robot:object,... (default: %(default)s)")
+    ap.add_argument("--grasps", type=int, default=3)
+    ap.add_argument("--trials", type=int, default=4, help="noisy trials per grasp and scale")
+    ap.add_argument("--scales", default="0.25,1,2", help="multiples of the authors' noise std")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--criterion", default="jsdr", choices=("jsdr", "osdr", "fdr", "mdr"),
+                    help="the perturbation (default jsdr; --scales multiplies its sigmas)")
+    ap.add_argument("--mujoco", action="append", default=None, metavar="NAME:CHANGES",
+                    help="a MuJoCo setting (repeatable; default: 'default:' and 'substeps4:substeps=4')")
+    ap.add_argument("--no-pybullet", action="store_true", help="skip the PyBullet row")
+    args = ap.parse_args()
+    try:
+        scales = [float(x) for x in args.scales.split(",") if x]
+    except ValueError:
+        raise SystemExit(f"arm_noise: --scales {args.scales!r}: give numbers separated by commas, e.g. 0.25,1,2") from None
+    variants = {}
+    for item in args.mujoco or ["default:", "substeps4:substeps=4"]:
+        name, sep, changes = item.partition(":")
+        if not sep or not name:
+            raise SystemExit(f"arm_noise: --mujoco {item!r}: write NAME:CHANGES, e.g. substeps4:substeps=4 (or default:)")
+        variants[name] = parse_changes(changes)
+
+    from e2r import make_task
+    from e2r.physics.mujoco import MuJoCoSettings, MuJoCoWorld
+
+    print(f"# arm_noise: {args.criterion}, grasps {args.grasps}, trials {args.trials} per grasp and scale, seed {args.seed}")
+    print("| pair | physics | nominal | " + " | ".join(f"{s:g} x sigma" for s in scales) + " | CPU s / rollout |")
+    print("|---|---|---|" + "---|" * len(scales) + "---|")
+    for pair in args.pairs.split(","):
+        robot, obj = pair.split(":")
+        with np.load(ROOT / "tests" / "fixtures" / f"{robot}_grasps_mujoco.npz") as z:
+            g = z[f"{obj}_success"][:args.grasps]
+        task = make_task(robot, obj)
+        if not args.no_pybullet:
+            print(row(f"{robot} + {obj} | pybullet", task.world, g, task.robot, args.criterion, scales, args.trials,
+                      args.seed), flush=True)
+        for name, kw in variants.items():
+            w = MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(**kw))
+            print(row(f"{robot} + {obj} | mujoco {name}", w, g, task.robot, args.criterion, scales, args.trials, args.seed), flush=True)
+            w.close()
+        task.close()
+
+
+if __name__ == "__main__":
+    main()
