@@ -28,6 +28,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
+from make_fixtures import grasps_file  # noqa: E402  (the one rule for the fixture file names)
 PAIRS = "kuka_claw:apple,baxter_2f:gelatin_box,kuka_allegro:mug"
 
 
@@ -88,7 +90,7 @@ def main() -> None:
     print("|---|---|---|" + "---|" * len(scales) + "---|")
     for pair in args.pairs.split(","):
         robot, obj = pair.split(":")
-        with np.load(ROOT / "tests" / "fixtures" / f"{robot}_grasps_mujoco.npz") as z:
+        with np.load(grasps_file(robot, "mujoco")) as z:
             g = z[f"{obj}_success"][:args.grasps]
         task = make_task(robot, obj)
         if not args.no_pybullet:

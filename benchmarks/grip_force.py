@@ -14,6 +14,7 @@ stalled (MuJoCo's, ``kv = f / v_max``) squeezes softer than a motor constraint (
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,8 @@ import numpy as np
 from e2r import make_task
 
 FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "fixtures"
+sys.path.insert(0, str(FIXTURES))
+from make_fixtures import grasps_file  # noqa: E402  (tests/fixtures: the one rule for the file names)
 
 
 def gripper_forces(task, genome: np.ndarray) -> tuple[bool, np.ndarray]:
@@ -57,8 +60,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for robot in args.robots.split(","):
         for obj in args.objects.split(","):
-            for sim, suffix in (("pybullet", ""), ("mujoco", "_mujoco")):
-                with np.load(FIXTURES / f"{robot}_grasps{suffix}.npz") as z:
+            for sim in ("pybullet", "mujoco"):
+                with np.load(grasps_file(robot, sim)) as z:
                     g = z[f"{obj}_success"]
                 task = make_task(robot, obj, sim=sim)
                 forces = []

@@ -129,9 +129,14 @@ def held_row(label: str, ws: dict, g: np.ndarray, tot: dict) -> str:
 
 
 def stored(kws: dict[str, dict], fixtures: Path) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
+    from make_fixtures import grasps_file  # the one rule for the fixture file names
+
     tot: dict = {}
     for robot in ("baxter_2f", "kuka_allegro", "kuka_claw"):
-        with np.load(fixtures / f"{robot}_grasps_mujoco.npz") as d:
+        with np.load(grasps_file(robot, "mujoco", fixtures)) as d:
             data = {k[:-len("_success")]: d[k] for k in d.files if k.endswith("_success")}
         for obj, g in data.items():
             if not len(g):

@@ -27,6 +27,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
+from make_fixtures import grasps_file  # noqa: E402  (the one rule for the fixture file names)
 
 ROBOTS = ("baxter_2f", "kuka_allegro", "kuka_claw")
 OBJECTS = ("apple", "chips_can", "gelatin_box", "mug", "power_drill", "pb_mug")
@@ -107,7 +108,7 @@ def candidates(cache: Path, pairs: list[tuple[str, str]]) -> dict[str, np.ndarra
         for robot, obj in missing:
             task = make_task(robot, obj)
             g = [x for _, genomes in plans(robot, obj, task) for x in genomes]
-            with np.load(ROOT / "tests" / "fixtures" / f"{robot}_grasps.npz") as z:
+            with np.load(grasps_file(robot)) as z:
                 stored = z[f"{obj}_success"]
             have[f"{robot}:{obj}"] = np.concatenate([np.array(g).reshape(-1, task.genome_dim), stored])
             task.close()

@@ -15,6 +15,7 @@ and the projected wall time of 1,000 grasps x 50 trials on 2 cores (the mean CPU
 from __future__ import annotations
 
 import argparse
+import sys
 import platform
 import time
 from pathlib import Path
@@ -25,14 +26,15 @@ from e2r import make_task
 from e2r.robustness import CRITERIA, CRITERION_ID, RobustnessTask, verdict
 
 FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "fixtures"
+sys.path.insert(0, str(FIXTURES))
+from make_fixtures import grasps_file  # noqa: E402  (tests/fixtures: the one rule for the file names)
 DEFAULT_PAIRS = "kuka_claw:pb_mug,kuka_claw:apple,baxter_2f:gelatin_box,kuka_allegro:mug"
 
 
 def measure(robot: str, obj: str, grasps: int, trials: int, criteria: list[str], seed: int,
             backend: str = "pybullet") -> dict:
     task = make_task(robot, obj, backend=backend)
-    fixture = f"{robot}_grasps.npz" if backend == "pybullet" else f"{robot}_grasps_{backend}.npz"
-    with np.load(FIXTURES / fixture) as z:  # the backend's own scripted successes
+    with np.load(grasps_file(robot, backend)) as z:  # the backend's own scripted successes
         g = z[f"{obj}_success"][:grasps]
     t0 = time.process_time()
     task.world  # build once
