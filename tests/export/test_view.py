@@ -20,10 +20,11 @@ BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stab
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory, claw_task, claw_successes):
-    """A campaign layout with two runs: e2r (6 grasps) and random (3)."""
+    """A campaign layout with three runs: e2r (6 grasps), ns (none) and random (3)."""
     g, out = claw_successes
     d = tmp_path_factory.mktemp("view") / "camp"
     write_run(d / "runs/kuka_claw/pb_mug/e2r/s0", claw_task, g[:6], out[np.arange(6)])
+    write_run(d / "runs/kuka_claw/pb_mug/ns/s2", claw_task, np.zeros((0, g.shape[1])), None, algo="ns", seed=2)
     write_run(d / "runs/kuka_claw/pb_mug/random/s1", claw_task, g[6:9], out[np.arange(6, 9)], algo="random", seed=1)
     np.savez(d / "runs/kuka_claw/pb_mug/e2r/s0/robustness.npz", grasp_index=np.arange(6),
              mdr_score=np.array([0.9, 0.2, 0.6, 0.1, np.nan, 0.3]))  # 2 of the 6 at >= 0.5, 1 unscored
@@ -45,13 +46,13 @@ def _data(path) -> dict:
 def test_page_is_self_contained_and_holds_every_grasp(page):
     path, res = page
     text = path.read_text()
-    assert res["runs"] == 2 and res["paths"] == 9 and res["animated"] == 3
+    assert res["runs"] == 3 and res["paths"] == 9 and res["animated"] == 3
     assert not re.search(r"<script[^>]+src=", text) and "<link" not in text  # nothing fetched: opens offline
     assert "plotly.js v" in text or "plotly.js" in text
     doc = _data(path)
-    assert [r["algo"] for r in doc["runs"]] == ["e2r", "random"] and [r["n"] for r in doc["runs"]] == [6, 3]
+    assert [r["algo"] for r in doc["runs"]] == ["e2r", "ns", "random"] and [r["n"] for r in doc["runs"]] == [6, 0, 3]
     assert len(doc["grasps"]) == 9 and sum("a" in g for g in doc["grasps"]) == 3
-    assert {g["run"] for g in doc["grasps"] if "a" in g} == {0, 1}  # animations spread over the runs
+    assert {g["run"] for g in doc["grasps"] if "a" in g} == {0, 2}  # animations spread over the runs with grasps
     assert all(2 <= len(g["p"]) <= 24 and len(g["p"]) == len(g["t"]) for g in doc["grasps"])
     assert doc["object"] and doc["links"] and doc["table"] and doc["criteria"] == ["mdr"]
     assert [g["rob"].get("mdr") for g in doc["grasps"][:6]] == [0.9, 0.2, 0.6, 0.1, None, 0.3]
@@ -137,6 +138,10 @@ def test_page_in_headless_chromium(page, tmp_path):
     console = [ln for ln in dom.stderr.splitlines() if ":CONSOLE" in ln]
     assert not [ln for ln in console if "Uncaught" in ln or "Error" in ln], console
     assert int(attrs["data-grasps"]) == int(attrs["data-drawn-paths"]) == int(attrs["data-traced-paths"]) == 9
+    # the run without a grasp, and its algorithm, are listed, greyed out, and cannot be ticked
+    empty = re.findall(r'<label[^>]*title="no grasp found"[^>]*>(.*?)</label>', dom.stdout)
+    assert len(empty) == 2 and all("disabled" in e for e in empty), empty
+    assert empty[0].endswith(" ns") and empty[1].endswith(" ns/s2 (0)"), empty
     frames = len(_data(path)["anim"]["0"]["L"])
     assert int(attrs["data-animated-frames"]) == frames  # the click handler's animation ran to its end
     dom = _chromium(browser, tmp_path, url + "#grasp=6&frame=3", "--dump-dom")  # one frame of the first random grasp

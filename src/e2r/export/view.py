@@ -86,7 +86,9 @@ def load_runs(d: Path, robot: str | None = None, obj: str | None = None) -> list
     for p in find_runs(d):
         r, o, backend, cfg, rep = load_run(p)
         run = cfg.get("run", {})
-        label = str(p.relative_to(d)) if p != d else p.name
+        rel = p.relative_to(d).parts if p != d else (p.name,)
+        # a campaign's runs/<robot>/<object>/<algo>/s<seed>: the page is of one pair, so <algo>/s<seed>
+        label = "/".join(rel[-2:]) if len(rel) >= 4 else "/".join(rel)
         entries.append(RunEntry(p, label, r, o, str(run.get("algo", "?")), run.get("seed"), rep, backend))
     pairs = sorted({(e.robot, e.object) for e in entries})
     if robot is not None or obj is not None:
@@ -420,11 +422,13 @@ var D=JSON.parse(document.getElementById('e2r-data').textContent);
 var gd=document.getElementById('plot');
 var algos=[...new Set(D.runs.map(r=>r.algo))];
 var onRun=D.runs.map(()=>true), onAlgo={}; algos.forEach(a=>onAlgo[a]=true);
-function boxes(el,items,cb){items.forEach(function(it,k){var l=document.createElement('label');
+function boxes(el,items,cb,empty){items.forEach(function(it,k){var l=document.createElement('label');
  var c=document.createElement('input');c.type='checkbox';c.checked=true;c.onchange=function(){cb(k,c.checked);redraw();};
+ if(empty&&empty[k]){c.checked=false;c.disabled=true;l.style.opacity='0.45';l.title='no grasp found';}
  l.appendChild(c);l.appendChild(document.createTextNode(' '+it));el.appendChild(l);});}
-boxes(document.getElementById('algos'),algos,function(k,v){onAlgo[algos[k]]=v;});
-boxes(document.getElementById('runs'),D.runs.map(r=>r.label+' ('+r.n+')'),function(k,v){onRun[k]=v;});
+boxes(document.getElementById('algos'),algos,function(k,v){onAlgo[algos[k]]=v;},
+ algos.map(a=>D.runs.every(r=>r.algo!==a||r.n===0)));
+boxes(document.getElementById('runs'),D.runs.map(r=>r.label+' ('+r.n+')'),function(k,v){onRun[k]=v;},D.runs.map(r=>r.n===0));
 var crit=document.getElementById('crit'),rob=document.getElementById('rob'),uns=document.getElementById('unscored');
 if(!D.criteria.length){document.getElementById('robbox').style.display='none';}
 D.criteria.forEach(function(c){var o=document.createElement('option');o.value=c;o.text=c;crit.appendChild(o);});
