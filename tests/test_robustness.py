@@ -122,3 +122,16 @@ def test_select_robust_and_diverse(tmp_path, capsys):
         select(weak, 2, "x")
     with pytest.raises(E2RError, match="between 0 and 1"):
         select(d, 2, "x", min_robustness=80)
+
+
+def test_a_mujoco_mdr_selection_that_finds_nothing_points_to_pybullet(tmp_path):
+    """Arm-noise criteria scored on MuJoCo rarely reach 0.8 (docs/robustness.md): the error says where to score."""
+    weak = write_rep(tmp_path / "weak", [[0, 0, 0], [0.1, 0, 0]], scores=[0.0, 0.1])
+    with pytest.raises(E2RError, match=r"\(best: 0.10\); lower --min-robustness$"):
+        select(weak, 2, "x")  # scored on PyBullet (no physics recorded): the plain fix
+    doc = json.loads((weak / "robustness.json").read_text())
+    doc["physics"] = {"backend": "mujoco", "physics_revision": 4}
+    (weak / "robustness.json").write_text(json.dumps(doc))
+    with pytest.raises(E2RError, match=r"lower --min-robustness, or score on PyBullet \(e2r robustness .*weak "
+                                       r"--sim pybullet --force\)"):
+        select(weak, 2, "x")

@@ -599,8 +599,11 @@ def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float |
         candidates = np.arange(n)
     if len(candidates) == 0:
         best = np.nanmax(scores) if scores is not None and np.isfinite(scores).any() else float("nan")
-        raise E2RError(f"no grasp of {src} scores >= {min_robustness} on {criterion} (best: {best:.2f}); lower "
-                       "--min-robustness")
+        fix = "lower --min-robustness"
+        if criterion in ("jsdr", "mdr") and rep.robustness.meta.get("physics", {}).get("backend") == "mujoco":
+            fix += (f", or score on PyBullet (e2r robustness {src} --sim pybullet --force): on MuJoCo grasps rarely "
+                    "survive the arm noise (docs/robustness.md)")
+        raise E2RError(f"no grasp of {src} scores >= {min_robustness} on {criterion} (best: {best:.2f}); {fix}")
     x = selection_features(rep)[candidates]
     if scores is not None:
         cs = np.nan_to_num(scores[candidates], nan=-1.0)
