@@ -54,6 +54,8 @@ FORMAT = "e2r.robustness/1"
 CRITERIA: tuple[str, ...] = ("osdr", "jsdr", "fdr", "mdr", "shake", "open")
 CRITERION_ID = {c: i for i, c in enumerate(CRITERIA)}
 DEFAULT_TRIALS = {"osdr": 200, "jsdr": 200, "fdr": 50, "mdr": 100, "shake": 1, "open": 1}
+ARM_NOISE = ("jsdr", "mdr")
+"""The criteria whose trials add the arm-target noise (as do the perturbed ``shake`` / ``open`` trials, an ``mdr`` draw)."""
 """The authors' trial counts (N_NOISY_TARGETS, N_NOISY_JOINTS_DEPLOYEMENTS, N_NOISY_DYNAMICS_DEPLOYEMENTS,
 N_NOISY_MIXTURE); one for the deterministic shake and open tests."""
 ROBUST = 0.8
@@ -113,7 +115,7 @@ def draw(settings: Settings, robot, seed: int, grasp: int, criterion: str, trial
         xy = rng.normal(0.0, settings.position_sigma, 2)
         kw["object_offset"] = (float(xy[0]), float(xy[1]), 0.0)
         kw["object_rotation"] = tuple(float(v) for v in rng.normal(0.0, settings.rotation_sigma, 3))
-    if criterion_draw in ("jsdr", "mdr"):
+    if criterion_draw in ARM_NOISE:
         half = (np.asarray(robot.arm_upper) - np.asarray(robot.arm_lower)) / 2.0
         kw["arm_noise"] = tuple(float(v) for v in settings.joint_noise * half)
         kw["noise_seed"] = int(rng.integers(0, 2**31 - 1))
@@ -389,7 +391,7 @@ def arm_noise_note(backend: str, trials: dict[str, int]) -> str | None:
     (docs/robustness.md, "Arm noise and the time step"). None otherwise."""
     if backend != "mujoco":
         return None
-    noisy = [c for c, n in trials.items() if c in ("jsdr", "mdr") or (c in ("shake", "open") and int(n) > 1)]
+    noisy = [c for c, n in trials.items() if c in ARM_NOISE or (c in ("shake", "open") and int(n) > 1)]
     if not noisy:
         return None
     return (f"e2r: note: {', '.join(noisy)} add the authors' arm-target noise, under which grasps are far more "
@@ -600,7 +602,8 @@ def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float |
     if len(candidates) == 0:
         best = np.nanmax(scores) if scores is not None and np.isfinite(scores).any() else float("nan")
         fix = "lower --min-robustness"
-        if criterion in ("jsdr", "mdr") and rep.robustness.meta.get("physics", {}).get("backend") == "mujoco":
+        physics = (rep.robustness.meta.get("physics") or {}) if rep.robustness is not None else {}
+        if criterion in ARM_NOISE and physics.get("backend") == "mujoco":
             fix += (f", or score on PyBullet (e2r robustness {src} --sim pybullet --force): on MuJoCo grasps rarely "
                     "survive the arm noise (docs/robustness.md)")
         raise E2RError(f"no grasp of {src} scores >= {min_robustness} on {criterion} (best: {best:.2f}); {fix}")
