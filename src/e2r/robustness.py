@@ -452,8 +452,13 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     s = settings or Settings()
     from e2r.rundir import warn_if_other_system
 
-    task = make_task(robot, obj, backend=backend or run_backend(run_dir))
-    warn_if_other_system(run_dir, task.describe(), "its successes are")
+    found_on = run_backend(run_dir)
+    task = make_task(robot, obj, backend=backend or found_on)
+    if found_on and task.backend != found_on:  # asked for: a transfer score, not a mistake to warn about
+        print(f"e2r: note: {run_dir} was found on {found_on} and is scored on {task.backend}: a grasp that does not "
+              f"hold there unperturbed fails its trials (a {found_on}-to-{task.backend} transfer score)", file=sys.stderr)
+    else:
+        warn_if_other_system(run_dir, task.describe(), "its successes are")
     meta = {"format": FORMAT, "robot": robot, "object": obj, "seed": int(seed), "sample": sample,
             "repertoire_n": n_rep, "settings": s.to_dict(), "physics": _physics_version(task),
             "confidence": CONFIDENCE, "robust_threshold": ROBUST,

@@ -159,3 +159,5 @@ def test_mujoco_scores_on_mujoco_and_says_so_for_the_arm_noise(tmp_path, capsys)
     with pytest.raises(E2RError, match=r"another physics \(backend 'mujoco' -> 'pybullet', .*pass --sim mujoco to "
                                        r"extend them, or --force"):
         robustness(d, criteria="osdr", trials="3", seed=0, backend="pybullet")
+    err = capsys.readouterr().err
+    assert "was found on mujoco and is scored on pybullet" in err and "never mixed" not in err
