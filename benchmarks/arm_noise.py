@@ -12,13 +12,15 @@ PyBullet and on one MuJoCo world per ``--mujoco NAME:CHANGES`` (``MuJoCoSettings
 from the defaults, as ``benchmarks/mujoco_change.py --b`` reads them; ``NAME:`` alone: the defaults).
 ``--criterion osdr|fdr|mdr`` compares another criterion the same way (its position and orientation
 sigmas scaled too; the friction ranges are not). Printed as Markdown rows per pair and physics: nominal successes, successes per scale, and CPU
-seconds per rollout (``time.process_time``, world building excluded). The MuJoCo grasps were derived
+seconds per rollout (``time.process_time``, world building excluded) and its ratio to PyBullet's
+measured in the same run, then the peak resident memory. The MuJoCo grasps were derived
 for the default settings: a setting that drops the nominal grasps says so in its first column.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import sys
 import time
 from dataclasses import replace
@@ -43,7 +45,8 @@ def noisy(settings, robot, criterion: str, scale: float, grasps: int, trials: in
     return [draw(s, robot, seed, i, criterion, t) for i in range(grasps) for t in range(trials)]
 
 
-def row(label: str, world, g: np.ndarray, robot, criterion: str, scales: list[float], trials: int, seed: int) -> str:
+def row(world, g: np.ndarray, robot, criterion: str, scales: list[float], trials: int, seed: int) -> tuple[str, float]:
+    """The Markdown cells (nominal, then per scale) of ``world`` on genomes ``g``, and its CPU s per rollout."""
     from e2r.robustness import Settings
 
     t0 = time.process_time()
@@ -53,7 +56,7 @@ def row(label: str, world, g: np.ndarray, robot, criterion: str, scales: list[fl
         out = world.evaluate(np.repeat(g, trials, axis=0), noisy(Settings(), robot, criterion, s, len(g), trials, seed))
         cells.append(f"{int(out.success.sum())} / {n * trials}")
     cpu = (time.process_time() - t0) / (n + len(scales) * n * trials)
-    return f"| {label} | {nominal} / {n} | " + " | ".join(cells) + f" | {cpu:.3f} |"
+    return f"{nominal} / {n} | " + " | ".join(cells), cpu
 
 
 def main() -> None:
@@ -86,21 +89,29 @@ def main() -> None:
     from e2r.physics.mujoco import MuJoCoSettings, MuJoCoWorld
 
     print(f"# arm_noise: {args.criterion}, grasps {args.grasps}, trials {args.trials} per grasp and scale, seed {args.seed}")
-    print("| pair | physics | nominal | " + " | ".join(f"{s:g} x sigma" for s in scales) + " | CPU s / rollout |")
-    print("|---|---|---|" + "---|" * len(scales) + "---|")
+    print("| pair | physics | nominal | " + " | ".join(f"{s:g} x sigma" for s in scales)
+          + " | CPU s / rollout | x PyBullet's CPU |")
+    print("|---|---|---|" + "---|" * len(scales) + "---|---|")
     for pair in args.pairs.split(","):
         robot, obj = pair.split(":")
         with np.load(grasps_file(robot, "mujoco")) as z:
             g = z[f"{obj}_success"][:args.grasps]
         task = make_task(robot, obj)
-        if not args.no_pybullet:
-            print(row(f"{robot} + {obj} | pybullet", task.world, g, task.robot, args.criterion, scales, args.trials,
-                      args.seed), flush=True)
-        for name, kw in variants.items():
-            w = MuJoCoWorld(task.robot, task.object, task.sim, settings=MuJoCoSettings(**kw))
-            print(row(f"{robot} + {obj} | mujoco {name}", w, g, task.robot, args.criterion, scales, args.trials, args.seed), flush=True)
-            w.close()
+        worlds = [] if args.no_pybullet else [("pybullet", lambda: task.world)]
+        worlds += [(f"mujoco {name}", lambda kw=kw: MuJoCoWorld(task.robot, task.object, task.sim,
+                                                                 settings=MuJoCoSettings(**kw)))
+                   for name, kw in variants.items()]
+        base = None
+        for name, build in worlds:
+            w = build()
+            cells, cpu = row(w, g, task.robot, args.criterion, scales, args.trials, args.seed)
+            base = cpu if name == "pybullet" else base
+            ratio = f"{cpu / base:.2f}" if base else "-"
+            print(f"| {robot} + {obj} | {name} | {cells} | {cpu:.3f} | {ratio} |", flush=True)
+            if name != "pybullet":  # the task closes its own world
+                w.close()
         task.close()
+    print(f"\npeak resident memory: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 
 if __name__ == "__main__":
