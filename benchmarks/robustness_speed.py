@@ -15,8 +15,8 @@ and the projected wall time of 1,000 grasps x 50 trials on 2 cores (the mean CPU
 from __future__ import annotations
 
 import argparse
-import sys
 import platform
+import sys
 import time
 from pathlib import Path
 

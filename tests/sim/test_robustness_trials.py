@@ -31,12 +31,14 @@ def grasps(claw_task, claw_genomes):
     return g, out
 
 
-def _run_dir(d, task, grasps):
+def _run_dir(d, task, grasps, **run):
+    """A run directory holding the successes ``grasps`` = (genomes, outcomes) of ``task``; ``run``:
+    more of config.json's run entries (e.g. ``sim="mujoco"``)."""
     g, out = grasps
     d.mkdir(parents=True)
     archive = SuccessArchive(g.shape[1])
     archive.add(g, out, np.arange(len(g)), np.zeros(len(g), np.int64))
-    meta = {"robot": "kuka_claw", "object": "pb_mug", "algo": "e2r", "seed": 0}
+    meta = {"robot": task.robot.name, "object": task.object.name, "algo": "e2r", "seed": 0, **run}
     (d / "config.json").write_text(json.dumps({"run": meta}))
     save_repertoire(d, archive, meta=meta)
     return d
@@ -138,13 +140,7 @@ def test_mujoco_scores_on_mujoco_and_says_so_for_the_arm_noise(tmp_path, capsys)
         g = z["gelatin_box_success"][:1]
     out = task.evaluate(g)
     assert out.success.all()
-    d = tmp_path / "mj"
-    d.mkdir()
-    archive = SuccessArchive(g.shape[1])
-    archive.add(g, out, np.arange(1), np.zeros(1, np.int64))
-    meta = {"robot": "baxter_2f", "object": "gelatin_box", "algo": "e2r", "seed": 0, "sim": "mujoco"}
-    (d / "config.json").write_text(json.dumps({"run": meta}))
-    save_repertoire(d, archive, meta=meta)
+    d = _run_dir(tmp_path / "mj", task, (g, out), sim="mujoco")
     task.close()
     capsys.readouterr()
     robustness(d, criteria="osdr,jsdr", trials="3", seed=0)
