@@ -54,10 +54,10 @@ FORMAT = "e2r.robustness/1"
 CRITERIA: tuple[str, ...] = ("osdr", "jsdr", "fdr", "mdr", "shake", "open")
 CRITERION_ID = {c: i for i, c in enumerate(CRITERIA)}
 DEFAULT_TRIALS = {"osdr": 200, "jsdr": 200, "fdr": 50, "mdr": 100, "shake": 1, "open": 1}
-ARM_NOISE = ("jsdr", "mdr")
-"""The criteria whose trials add the arm-target noise (as do the perturbed ``shake`` / ``open`` trials, an ``mdr`` draw)."""
 """The authors' trial counts (N_NOISY_TARGETS, N_NOISY_JOINTS_DEPLOYEMENTS, N_NOISY_DYNAMICS_DEPLOYEMENTS,
 N_NOISY_MIXTURE); one for the deterministic shake and open tests."""
+ARM_NOISE = ("jsdr", "mdr")
+"""The perturbations that add the arm-target noise (see :func:`drawn_as` for shake and open)."""
 ROBUST = 0.8
 """A grasp whose score is at or above this is called robust (reports, ``e2r select``)."""
 CONFIDENCE = 0.95
@@ -98,17 +98,22 @@ def trial_rng(seed: int, grasp: int, criterion: str, trial: int) -> np.random.Ge
     return np.random.default_rng([int(seed), int(grasp), CRITERION_ID[criterion], int(trial)])
 
 
+def drawn_as(criterion: str, trial: int) -> str | None:
+    """The perturbation trial ``trial`` of ``criterion`` draws: the criterion's own, for ``shake``
+    and ``open`` none on trial 0 (the unperturbed grasp) and ``mdr``'s on the others."""
+    if criterion in ("shake", "open"):
+        return None if trial == 0 else "mdr"
+    return criterion
+
+
 def draw(settings: Settings, robot, seed: int, grasp: int, criterion: str, trial: int) -> Perturbation | None:
     """The perturbation of trial ``trial`` of ``criterion`` on repertoire row ``grasp`` (None: unperturbed).
 
     ``robot`` is the :class:`e2r.specs.RobotSpec` (its joint ranges scale the arm noise).
     """
-    if criterion in ("shake", "open"):
-        if trial == 0:
-            return None
-        criterion_draw = "mdr"
-    else:
-        criterion_draw = criterion
+    criterion_draw = drawn_as(criterion, trial)
+    if criterion_draw is None:
+        return None
     rng = trial_rng(seed, grasp, criterion, trial)
     kw: dict = {}
     if criterion_draw in ("osdr", "mdr"):
@@ -391,7 +396,7 @@ def arm_noise_note(backend: str, trials: dict[str, int]) -> str | None:
     (docs/robustness.md, "Arm noise and the time step"). None otherwise."""
     if backend != "mujoco":
         return None
-    noisy = [c for c, n in trials.items() if c in ARM_NOISE or (c in ("shake", "open") and int(n) > 1)]
+    noisy = [c for c, n in trials.items() if drawn_as(c, int(n) - 1) in ARM_NOISE]  # the last trial: noisy if any is
     if not noisy:
         return None
     return (f"e2r: note: {', '.join(noisy)} add the authors' arm-target noise, under which grasps are far more "
@@ -607,7 +612,7 @@ def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float |
     if len(candidates) == 0:
         best = np.nanmax(scores) if scores is not None and np.isfinite(scores).any() else float("nan")
         fix = "lower --min-robustness"
-        physics = (rep.robustness.meta.get("physics") or {}) if rep.robustness is not None else {}
+        physics = rep.robustness.meta.get("physics") or {}  # no candidate: there are scores, so a file
         if criterion in ARM_NOISE and physics.get("backend") == "mujoco":
             fix += (f", or score on PyBullet (e2r robustness {src} --sim pybullet --force): on MuJoCo grasps rarely "
                     "survive the arm noise (docs/robustness.md)")
