@@ -2,7 +2,7 @@
 
     python benchmarks/arm_noise.py [--pairs kuka_claw:apple,baxter_2f:gelatin_box,kuka_allegro:mug]
                                    [--grasps 3] [--trials 4] [--scales 0.25,1,2] [--seed 0] [--criterion jsdr]
-                                   [--mujoco 'rev:' --mujoco 'substeps4:substeps=4' ...] [--no-pybullet]
+                                   [--mujoco 'default:' --mujoco 'substeps4:substeps=4' ...] [--no-pybullet]
 
 The same genomes, the pair's stored MuJoCo scripted grasps (``tests/fixtures/<robot>_grasps_mujoco.npz``,
 the first ``--grasps``), are rolled out unperturbed and then ``--trials`` times per grasp under the
@@ -11,10 +11,11 @@ noise std scaled by each of ``--scales`` (1: the authors' 0.002 of each joint's 
 PyBullet and on one MuJoCo world per ``--mujoco NAME:CHANGES`` (``MuJoCoSettings`` keyword changes
 from the defaults, as ``benchmarks/mujoco_change.py --b`` reads them; ``NAME:`` alone: the defaults).
 ``--criterion osdr|fdr|mdr`` compares another criterion the same way (its position and orientation
-sigmas scaled too; the friction ranges are not). Printed as Markdown rows per pair and physics: nominal successes, successes per scale, and CPU
-seconds per rollout (``time.process_time``, world building excluded) and its ratio to PyBullet's
-measured in the same run, then the peak resident memory. The MuJoCo grasps were derived
-for the default settings: a setting that drops the nominal grasps says so in its first column.
+sigmas scaled too; the friction ranges are not). Printed as Markdown rows per pair and physics:
+nominal successes, successes per scale, CPU seconds per rollout (``time.process_time``, world
+building excluded) and its ratio to PyBullet's measured in the same run; then the peak resident
+memory. The MuJoCo grasps were derived for the default settings: a setting that drops the nominal
+grasps says so in its first column.
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ def main() -> None:
                     help="a MuJoCo setting (repeatable; default: 'default:' and 'substeps4:substeps=4')")
     ap.add_argument("--no-pybullet", action="store_true", help="skip the PyBullet row")
     args = ap.parse_args()
+    if args.grasps < 1 or args.trials < 1:
+        raise SystemExit(f"arm_noise: --grasps and --trials must be >= 1, got {args.grasps} and {args.trials}")
     try:
         scales = [float(x) for x in args.scales.split(",") if x]
     except ValueError:
@@ -84,6 +87,22 @@ def main() -> None:
         if not sep or not name:
             raise SystemExit(f"arm_noise: --mujoco {item!r}: write NAME:CHANGES, e.g. substeps4:substeps=4 (or default:)")
         variants[name] = parse_changes(changes)
+        if "offset" in variants[name]:
+            raise SystemExit(f"arm_noise: --mujoco {item!r}: offset is mujoco_change.py's pseudo-setting; give "
+                             "MuJoCoSettings fields only")
+    grasps = {}  # checked before any rollout
+    for pair in args.pairs.split(","):
+        robot, sep, obj = pair.partition(":")
+        path = grasps_file(robot, "mujoco")
+        if not sep or not path.is_file():
+            raise SystemExit(f"arm_noise: --pairs {pair!r}: write ROBOT:OBJECT with a robot that has stored MuJoCo "
+                             f"grasps ({path.name} in tests/fixtures; make_fixtures.py grasps --sim mujoco)")
+        with np.load(path) as z:
+            if f"{obj}_success" not in z.files:
+                known = sorted(k[:-len("_success")] for k in z.files if k.endswith("_success"))
+                raise SystemExit(f"arm_noise: --pairs {pair!r}: no stored grasps of object {obj!r}; "
+                                 f"choose from {', '.join(known)}")
+            grasps[robot, obj] = z[f"{obj}_success"][:args.grasps]
 
     from e2r import make_task
     from e2r.physics.mujoco import MuJoCoSettings, MuJoCoWorld
@@ -92,10 +111,7 @@ def main() -> None:
     print("| pair | physics | nominal | " + " | ".join(f"{s:g} x sigma" for s in scales)
           + " | CPU s / rollout | x PyBullet's CPU |")
     print("|---|---|---|" + "---|" * len(scales) + "---|---|")
-    for pair in args.pairs.split(","):
-        robot, obj = pair.split(":")
-        with np.load(grasps_file(robot, "mujoco")) as z:
-            g = z[f"{obj}_success"][:args.grasps]
+    for (robot, obj), g in grasps.items():
         task = make_task(robot, obj)
         worlds = [] if args.no_pybullet else [("pybullet", lambda: task.world)]
         worlds += [(f"mujoco {name}", lambda kw=kw: MuJoCoWorld(task.robot, task.object, task.sim,
