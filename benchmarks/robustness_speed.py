@@ -8,7 +8,8 @@ For every pair it takes up to ``--grasps`` stored successes of ``tests/fixtures/
 so that the other loads of a shared machine count less): one nominal rollout per grasp, then
 ``--trials`` trials of every criterion per grasp, exactly as ``e2r robustness`` runs them
 (:class:`e2r.robustness.RobustnessTask`). It prints trials per CPU second per pair and criterion,
-and the projected wall time of 1,000 grasps x 50 trials on 2 cores (the mean CPU time per trial x
+each criterion's CPU per trial as a multiple of the nominal rollout's measured in the same run,
+the peak resident memory, and the projected wall time of 1,000 grasps x 50 trials on 2 cores (the mean CPU time per trial x
 50,000 / 2 / the 2-worker efficiency, default 0.8 as measured in docs/throughput.md).
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import resource
 import sys
 import time
 from pathlib import Path
@@ -84,7 +86,7 @@ def main() -> None:
         raise SystemExit(f"unknown criteria {sorted(unknown)}")
     print(f"# robustness_speed ({args.sim}): {platform.processor() or platform.machine()}, python {platform.python_version()}, "
           f"{args.grasps} grasps x {args.trials} trials per criterion, CPU time")
-    print("| robot | object | grasps | nominal rollout (CPU s) | " + " | ".join(f"{c} trials/CPU s (passed)" for c in crits)
+    print("| robot | object | grasps | nominal rollout (CPU s) | " + " | ".join(f"{c} trials/CPU s (passed, CPU per trial / nominal rollout's)" for c in crits)
           + " |")
     print("|---|---|---|---|" + "---|" * len(crits))
     all_per_trial = []
@@ -95,7 +97,8 @@ def main() -> None:
         cells = []
         for c in crits:
             r = m["criteria"][c]
-            cells.append(f"{1 / r['per_trial_s']:.2f} ({r['passed']}/{r['trials']})")
+            ratio = r["per_trial_s"] / m["nominal_cpu_s"] if m["nominal_cpu_s"] else float("nan")
+            cells.append(f"{1 / r['per_trial_s']:.2f} ({r['passed']}/{r['trials']}, {ratio:.2f}x nominal)")
             all_per_trial.append(r["per_trial_s"])
             if c == "mdr":
                 mdr_per_trial.append(r["per_trial_s"])
@@ -107,6 +110,7 @@ def main() -> None:
     print(f"\nmean CPU s per {'mdr ' if mdr_per_trial else ''}trial: {per:.3f} ({1 / per:.2f} trials per CPU s); "
           f"1,000 grasps x 50 trials on 2 cores at {args.efficiency:.0%} efficiency: {hours:.2f} h "
           f"({'meets' if hours <= 1 else 'misses'} the 1 h goal)")
+    print(f"peak resident memory: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 
 if __name__ == "__main__":
