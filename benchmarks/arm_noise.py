@@ -6,7 +6,7 @@
 
 The same genomes, the pair's stored MuJoCo scripted grasps (``tests/fixtures/<robot>_grasps_mujoco.npz``,
 the first ``--grasps``), are rolled out unperturbed and then ``--trials`` times per grasp under the
-JSDR perturbation of ``e2r robustness`` (:func:`e2r.robustness.draw`, seed ``--seed``) with its
+JSDR perturbation of ``e2r robustness`` (:func:`e2r.analysis.robustness.draw`, seed ``--seed``) with its
 noise std scaled by each of ``--scales`` (1: the authors' 0.002 of each joint's half range), on
 PyBullet and on one MuJoCo world per ``--mujoco NAME:CHANGES`` (``MuJoCoSettings`` keyword changes
 from the defaults, as ``benchmarks/mujoco_change.py --b`` reads them; ``NAME:`` alone: the defaults).
@@ -39,7 +39,7 @@ PAIRS = "kuka_claw:apple,baxter_2f:gelatin_box,kuka_allegro:mug"
 def noisy(settings, robot, criterion: str, scale: float, grasps: int, trials: int, seed: int) -> list:
     """The ``criterion`` perturbations with the authors' sigmas (arm noise, object position and
     orientation) times ``scale``, ``trials`` per grasp, grasp-major (friction ranges unscaled)."""
-    from e2r.robustness import draw
+    from e2r.analysis.robustness import draw
 
     s = replace(settings, joint_noise=settings.joint_noise * scale, position_sigma=settings.position_sigma * scale,
                 rotation_sigma=settings.rotation_sigma * scale)
@@ -48,7 +48,7 @@ def noisy(settings, robot, criterion: str, scale: float, grasps: int, trials: in
 
 def row(world, g: np.ndarray, robot, criterion: str, scales: list[float], trials: int, seed: int) -> tuple[str, float]:
     """The Markdown cells (nominal, then per scale) of ``world`` on genomes ``g``, and its CPU s per rollout."""
-    from e2r.robustness import Settings
+    from e2r.analysis.robustness import Settings
 
     t0 = time.process_time()
     nominal = int(world.evaluate(g).success.sum())

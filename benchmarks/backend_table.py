@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from e2r.metrics import mann_whitney, wilson_interval
-from e2r.rundir import read_run
+from e2r.runs.rundir import read_run
 
 
 def read(d: Path) -> tuple[str, dict[str, list[dict]]]:

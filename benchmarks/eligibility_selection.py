@@ -19,7 +19,7 @@ import numpy as np
 
 from e2r import make_task
 from e2r.algorithms import E2R
-from e2r.executors import ProcessExecutor
+from e2r.runs.executors import ProcessExecutor
 
 
 def main() -> None:

@@ -7,7 +7,7 @@
 ``--a`` and ``--b`` are ``MuJoCoSettings`` keyword changes from the current defaults
 (``name=value,...``; values parsed as Python literals, ``true``/``false`` accepted), plus one
 pseudo-setting, ``offset=SIGMA``: every rollout's object is moved by a normal offset of SIGMA m
-per axis after the restore (``e2r.perturb.Perturbation``, seeded by the rollout's index), which
+per axis after the restore (``e2r.physics.perturb.Perturbation``, seeded by the rollout's index), which
 measures how chaotic the outcomes are (``--a '' --b offset=1e-9``: the same physics, the object
 a nanometre away), the floor against which a change of settings is judged. For every pair
 the same N uniform random genomes (seed ``--seed``) are rolled out under A and B, alternating A
@@ -73,7 +73,7 @@ class Setting:
         """Outcomes of the (n, d) genomes ``g``; ``first``: the index of g[0] (seeds the offsets)."""
         if not self.offset:
             return self.world.evaluate(g)
-        from e2r.perturb import Perturbation
+        from e2r.physics.perturb import Perturbation
 
         ps = [Perturbation(object_offset=tuple(np.random.default_rng(first + i).normal(0.0, self.offset, 3)))
               for i in range(len(g))]

@@ -44,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from e2r.algorithms import ALGORITHMS  # noqa: E402
 from e2r.outcome import Outcomes, apply_eligibility, empty_outcomes  # noqa: E402
-from e2r.storage import save_tree  # noqa: E402
+from e2r.runs.storage import save_tree  # noqa: E402
 
 D, T = 22, 500
 LAMBDA = 50
@@ -171,7 +171,7 @@ def other_algorithm(name: str, n_archive: int, gens: int) -> tuple[float, float]
 
 def rollout_cpu_s(backend: str, n: int) -> float:
     """CPU seconds per kuka_claw + pb_mug rollout on ``backend`` (serial, world built first)."""
-    from e2r.task import make_task
+    from e2r.physics.task import make_task
 
     task = make_task("kuka_claw", "pb_mug") if backend == "pybullet" else make_task("kuka_claw", "pb_mug", sim=backend)
     g = np.random.default_rng(0).uniform(-1, 1, (n, task.genome_dim))

@@ -7,7 +7,7 @@ For every pair it takes up to ``--grasps`` stored successes of ``tests/fixtures/
 (``<robot>_grasps_mujoco.npz`` with ``--sim mujoco``; scripted grasps, re-checked here), and times in this process, on CPU time (``time.process_time``,
 so that the other loads of a shared machine count less): one nominal rollout per grasp, then
 ``--trials`` trials of every criterion per grasp, exactly as ``e2r robustness`` runs them
-(:class:`e2r.robustness.RobustnessTask`). It prints trials per CPU second per pair and criterion,
+(:class:`e2r.analysis.robustness.RobustnessTask`). It prints trials per CPU second per pair and criterion,
 each criterion's CPU per trial as a multiple of the nominal rollout's measured in the same run,
 the peak resident memory, and the projected wall time of 1,000 grasps x 50 trials on 2 cores (the mean CPU time per trial x
 50,000 / 2 / the 2-worker efficiency, default 0.8 as measured in docs/throughput.md).
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from e2r import make_task
-from e2r.robustness import CRITERIA, CRITERION_ID, RobustnessTask, verdict
+from e2r.analysis.robustness import CRITERIA, CRITERION_ID, RobustnessTask, verdict
 
 FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "fixtures"
 sys.path.insert(0, str(FIXTURES))

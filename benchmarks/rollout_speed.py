@@ -27,7 +27,7 @@ import numpy as np
 
 from e2r import make_task
 from e2r.outcome import empty_outcomes
-from e2r.sim import bare_stepping
+from e2r.physics.base import bare_stepping
 
 ALL_ROBOTS = ("kuka_claw", "baxter_2f", "kuka_allegro")
 

@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from e2r import make_task  # noqa: E402
-from e2r.executors import DaskExecutor, ProcessExecutor, SerialExecutor  # noqa: E402
+from e2r.runs.executors import DaskExecutor, ProcessExecutor, SerialExecutor  # noqa: E402
 from e2r.outcome import Outcomes  # noqa: E402
 
 

@@ -10,9 +10,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 import time  # noqa: E402
 import numpy as np
-from e2r.task import make_task
+from e2r.physics.task import make_task
 from e2r._pybullet import pb
-from e2r.sim import SELF_COLLISION_DEPTH
+from e2r.physics.base import SELF_COLLISION_DEPTH
 task = make_task("kuka_claw", "pb_mug"); w = task.world
 c, body = w.cid, w.robot
 def old():

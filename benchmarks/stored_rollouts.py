@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from e2r import load_repertoire, make_task
-from e2r.rundir import read_run
+from e2r.runs.rundir import read_run
 
 
 def stored_runs(root: Path, pattern: str = "runs/*/*/*/s*/config.json"):

@@ -3,6 +3,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from e2r._pybullet import pb  # noqa: F401  loaded before any test module imports coacd (see e2r.assets.decompose.coacd_version)
+
 FIXTURES = Path(__file__).parent / "fixtures"
 
 
@@ -21,3 +23,16 @@ def claw_task():
     task = make_task("kuka_claw", "pb_mug")
     yield task
     task.close()
+
+
+@pytest.fixture(autouse=True)
+def _registry_restored():
+    """Each test starts from the built-in registry: packs a test registers (from a temporary asset
+    folder or Python) do not leak into the tests that run after it, whatever their order."""
+    from e2r.assets import registry
+
+    saved = (dict(registry.ROBOTS), dict(registry.OBJECTS), dict(registry.SOURCES))
+    yield
+    for table, old in zip((registry.ROBOTS, registry.OBJECTS, registry.SOURCES), saved):
+        table.clear()
+        table.update(old)

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 from e2r.errors import E2RError
 from e2r.outcome import DESCRIPTORS, ELIGIBILITY, Outcomes
-from e2r.perturb import Perturbation, PerturbedOutcomes
-from e2r.registry import OBJECTS, ROBOTS, get_object, get_robot
-from e2r.repertoire import Repertoire, load_repertoire
-from e2r.specs import ObjectSpec, RobotSpec, SceneSpec, SimConfig, SuccessCriteria
-from e2r.task import GraspTask, make_task
+from e2r.physics.perturb import Perturbation, PerturbedOutcomes
+from e2r.assets.registry import OBJECTS, ROBOTS, get_object, get_robot
+from e2r.runs.repertoire import Repertoire, load_repertoire
+from e2r.assets.specs import ObjectSpec, RobotSpec, SceneSpec, SimConfig, SuccessCriteria
+from e2r.physics.task import GraspTask, make_task
 
 __version__ = "0.1.0"
 

@@ -15,15 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from e2r.errors import E2RError
-from e2r.registry import DEFAULT_OBJECT, DEFAULT_ROBOT, OBJECTS, ROBOTS
+from e2r.assets.registry import DEFAULT_OBJECT, DEFAULT_ROBOT, OBJECTS, ROBOTS
 
 log = logging.getLogger("e2r")
 
 
 def _listing(kind: str, args: argparse.Namespace) -> int:
     """One tab-separated line per robot/object: name, (genes,) source, model files, description."""
-    from e2r.registry import SOURCES, model_status, register_folder
-    from e2r.specs import asset_folders
+    from e2r.assets.registry import SOURCES, model_status, register_folder
+    from e2r.assets.specs import asset_folders
 
     folders = asset_folders(args.assets)
     register_folder(folders)
@@ -34,7 +34,7 @@ def _listing(kind: str, args: argparse.Namespace) -> int:
         genes = [f"{spec.genome_dim} genes"] if kind == "robot" else []
         print("\t".join([name, *genes, SOURCES.get((kind, name), "python"), models, spec.description]))
     if kind == "object":
-        from e2r.assets import BUILTIN_DIR, YCB_ATTRIBUTION
+        from e2r.assets.packs import BUILTIN_DIR, YCB_ATTRIBUTION
 
         ycb = [n for n in sorted(table) if SOURCES.get((kind, n)) == "built-in" and "YCB" in table[n].description]
         if ycb:  # the licence asks for attribution wherever the YCB models ship
@@ -52,9 +52,9 @@ def _cmd_objects(args: argparse.Namespace) -> int:
 
 def _cmd_assets_check(args: argparse.Namespace) -> int:
     """One line per pack: kind, name, ``ok`` or what is wrong; exit 1 when any pack has a problem."""
-    from e2r.assets import pack_names
-    from e2r.registry import get_object, get_robot, model_status
-    from e2r.specs import asset_folders
+    from e2r.assets.packs import pack_names
+    from e2r.assets.registry import get_object, get_robot, model_status
+    from e2r.assets.specs import asset_folders
 
     folders = asset_folders(args.assets)
     robots, objects = set(ROBOTS), set(OBJECTS)
@@ -88,7 +88,7 @@ def _cmd_assets_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_import_object(args: argparse.Namespace) -> int:
-    from e2r.mesh_import import import_object
+    from e2r.assets.mesh_import import import_object
 
     rep = import_object(args.mesh, args.name, args.mass, scale=args.scale, out=args.out, resolution=args.resolution,
                         force=args.force, decomposer=args.decomposer, max_pieces=args.max_pieces)
@@ -102,8 +102,8 @@ def _cmd_import_object(args: argparse.Namespace) -> int:
 def _cmd_decompose(args: argparse.Namespace) -> int:
     import shutil
 
-    from e2r.decompose import decompose_pack
-    from e2r.registry import SOURCES, get_object
+    from e2r.assets.decompose import decompose_pack
+    from e2r.assets.registry import SOURCES, get_object
 
     folder = Path(args.pack)
     if not folder.is_dir():  # an object name
@@ -147,7 +147,7 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
 
 def _load_genomes(path: str) -> np.ndarray:
     """A numeric ``.npy`` array read without pickle; E2RError (one line) for anything else."""
-    from e2r.storage import npy_problem
+    from e2r.runs.storage import npy_problem
 
     p = Path(path)
     if not p.is_file():
@@ -166,7 +166,7 @@ def _load_genomes(path: str) -> np.ndarray:
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
-    from e2r.task import make_task
+    from e2r.physics.task import make_task
 
     task = make_task(args.robot, args.object, assets=args.assets, sim=args.sim)
     if args.genomes is not None:
@@ -212,7 +212,7 @@ def _read_toml(path: str) -> dict:
         raise E2RError(f"config file {p}: unknown key(s) {unknown}; valid: {', '.join(RUN_KEYS)} and a [params] table")
     if not isinstance(doc.get("params", {}), dict):
         raise E2RError(f"config file {p}: 'params' must be a table of hyper-parameters")
-    from e2r.run import _is_int, _shown
+    from e2r.runs.run import _is_int, _shown
 
     for key in RUN_KEYS:
         if key in doc:
@@ -226,7 +226,7 @@ def _read_toml(path: str) -> dict:
 
 
 def _run_config(args: argparse.Namespace):
-    from e2r.run import RunConfig
+    from e2r.runs.run import RunConfig
 
     doc: dict = {"params": {}}
     if args.config:
@@ -255,10 +255,10 @@ def _run_config(args: argparse.Namespace):
 def _cmd_run(args: argparse.Namespace) -> int:
     import time as _time
 
-    from e2r.run import load_run_config, run
+    from e2r.runs.run import load_run_config, run
 
     if args.assets is not None:  # run() builds its task with make_task(robot, object): it reads $E2R_ASSETS
-        from e2r.specs import ASSETS_ENV, asset_folders
+        from e2r.assets.specs import ASSETS_ENV, asset_folders
 
         os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
     if args.resume:
@@ -292,10 +292,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from e2r.campaign import Campaign, load_campaign, run_campaign, validate
+    from e2r.runs.campaign import Campaign, load_campaign, run_campaign, validate
 
     if args.assets is not None:  # every run builds its task from $E2R_ASSETS
-        from e2r.specs import ASSETS_ENV, asset_folders
+        from e2r.assets.specs import ASSETS_ENV, asset_folders
 
         os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
     out = Path(args.out)
@@ -335,7 +335,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             print(f"e2r: error: {len(failures)} of {len(c.cells())} run(s) failed; fix the cause, then run the same "
                   "command again: it retries them and keeps the finished runs", file=sys.stderr)
     if not args.no_report:
-        from e2r.report import write_report
+        from e2r.analysis.report import write_report
 
         files = write_report(out, c)
         print(json.dumps({"report": [str(f) for f in files]}))
@@ -344,13 +344,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _set_assets(args: argparse.Namespace) -> None:
     if getattr(args, "assets", None) is not None:  # tasks are built with make_task(robot, object): $E2R_ASSETS
-        from e2r.specs import ASSETS_ENV, asset_folders
+        from e2r.assets.specs import ASSETS_ENV, asset_folders
 
         os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
-    from e2r.robustness import parse_criteria, parse_trials, robustness
+    from e2r.analysis.robustness import parse_criteria, parse_trials, robustness
 
     _set_assets(args)
     crits = parse_criteria(args.criteria)
@@ -368,7 +368,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def _cmd_select(args: argparse.Namespace) -> int:
-    from e2r.robustness import select
+    from e2r.analysis.robustness import select
 
     res = select(args.dir, args.k, args.out, min_robustness=args.min_robustness, criterion=args.criterion,
                  force=args.force)
@@ -378,7 +378,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
 
 def _check_names(robots: list[str], objects: list[str]) -> None:
     """Fail before any run on an unknown robot/object or a missing model file."""
-    from e2r.task import make_task
+    from e2r.physics.task import make_task
 
     for r in robots:
         for o in objects:
@@ -387,7 +387,7 @@ def _check_names(robots: list[str], objects: list[str]) -> None:
 
 def _workers(args: argparse.Namespace) -> int:
     """--workers, default: every usable core (1 with --executor serial)."""
-    from e2r.executors import default_workers
+    from e2r.runs.executors import default_workers
 
     if args.workers is not None:
         if args.workers < 1:
@@ -566,8 +566,8 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--force", action="store_true", help="overwrite a non-selection directory")
     se.set_defaults(func=_cmd_select)
     from e2r.export import add_export_parser
-    from e2r.replay import add_replay_parser
-    from e2r.report import add_plot_parser
+    from e2r.export.replay import add_replay_parser
+    from e2r.analysis.report import add_plot_parser
 
     add_plot_parser(sub)
     add_replay_parser(sub)

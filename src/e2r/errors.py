@@ -24,3 +24,7 @@ class AssetError(E2RError):
 
 class GenomeError(E2RError, ValueError):
     """A genome batch of the wrong shape or with non-finite values."""
+
+
+class MetricsError(E2RError, ValueError):
+    """Bad metric input (box, cell size, shapes, counts) or a mesh that cannot be read."""

@@ -424,7 +424,7 @@ def test_no_pybullet_import():
 def test_paper_defaults_are_pinned():
     """Huber et al., Sec. IV / Algorithm 1: mu = 100, lambda = 50, p_e = p_r = 0.5, G_I = 500,
     G_R = 10, n_a = 10, k = 15; the baselines share mu, lambda, k and n_a. Also what a run resolves."""
-    from e2r.run import RunConfig
+    from e2r.runs.run import RunConfig
 
     paper = {"mu": 100, "lambda_": 50, "p_e": 0.5, "p_r": 0.5, "g_i": 500, "g_r": 10, "n_a": 10, "k": 15}
     cfg = E2R(22, seed=0).config

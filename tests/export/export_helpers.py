@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from e2r.core.archive import SuccessArchive
-from e2r.repertoire import save_repertoire
+from e2r.runs.repertoire import save_repertoire
 
 
 def write_run(d: Path, task, genomes: np.ndarray, outcomes, algo: str = "e2r", seed: int = 0,

@@ -93,7 +93,7 @@ def test_scores_of_e2r_robustness_are_read(claw_run, tmp_path):
     shutil.copytree(claw_run, run)
     np.savez(run / "robustness.npz", grasp_index=np.array([2, 0]), osdr_score=np.array([0.25, 0.75]),
              osdr_lo=np.array([0.1, 0.5]), osdr_k=np.array([1, 3]), osdr_n=np.array([4, 4]))
-    from e2r.robustness import FORMAT
+    from e2r.analysis.robustness import FORMAT
 
     (run / "robustness.json").write_text(json.dumps({"format": FORMAT, "trials": {"osdr": 4}, "seed": 0}))
     s = robustness_scores(run, 3)

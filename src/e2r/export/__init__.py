@@ -1,4 +1,6 @@
-"""Repertoires out of e2r: trajectories for a robot, learning datasets, a browser viewer.
+"""Repertoires out of e2r: replays, trajectories for a robot, learning datasets, a browser viewer.
+
+``e2r replay DIR --index I`` re-runs one grasp in the GUI or into a GIF (:mod:`e2r.export.replay`).
 
 ``e2r export DIR --format {json,csv,hdf5,lerobot} --out PATH`` re-runs the chosen grasps of the
 run in ``DIR`` (all by default; ``--indices``, or ``--select SUBDIR``: the grasps of a selection
@@ -71,8 +73,8 @@ def _writer_class(fmt: str):
 
 def load_run(run_dir: str | os.PathLike):
     """(robot, object, backend, config.json dict, Repertoire) of one run directory; one-line errors."""
-    from e2r.repertoire import load_repertoire
-    from e2r.rundir import read_run
+    from e2r.runs.repertoire import load_repertoire
+    from e2r.runs.rundir import read_run
 
     d = Path(run_dir)
     if d.is_dir() and not (d / "config.json").exists() and (d / "campaign.json").exists():
@@ -89,7 +91,7 @@ def pick_indices(d: Path, n: int, indices=None, select=None, rep=None) -> list[i
     if indices is not None and select is not None:
         raise E2RError("give --indices or --select, not both")
     if select is not None:
-        from e2r.repertoire import load_repertoire
+        from e2r.runs.repertoire import load_repertoire
 
         s = Path(select)
         s = s if s.is_absolute() or s.exists() else d / s
@@ -145,7 +147,7 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
     ``out`` or a missing optional dependency, before any simulation.
     """
     from e2r.export.robustness import robustness_scores
-    from e2r.task import make_task
+    from e2r.physics.task import make_task
 
     Writer = _writer_class(fmt)
     d, out = Path(run_dir), Path(out)
@@ -161,7 +163,7 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
         raise E2RError("--images goes into learning datasets: use --format hdf5 or lerobot")
     check_output(out, force)
     t0, c0 = time.perf_counter(), time.process_time()
-    from e2r.rundir import warn_if_other_system
+    from e2r.runs.rundir import warn_if_other_system
 
     task = make_task(robot, obj, sim=backend)
     warn_if_other_system(d, task.describe())
@@ -175,7 +177,7 @@ def export(run_dir: str | os.PathLike, fmt: str, out: str | os.PathLike, indices
     view = drawing_world(world)  # names the joints, draws the camera's images and the link frames
     camera = None
     if images is not None:
-        from e2r.replay import _Camera
+        from e2r.export.replay import _Camera
 
         camera = _Camera(view, images)
     meta = run_meta(task, view, cfg, robot, obj, d)
@@ -269,13 +271,13 @@ def add_export_parser(sub) -> None:
 
 def _set_assets(assets) -> None:
     if assets is not None:
-        from e2r.specs import ASSETS_ENV, asset_folders
+        from e2r.assets.specs import ASSETS_ENV, asset_folders
 
         os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(assets))
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from e2r.replay import _parse_size
+    from e2r.export.replay import _parse_size
 
     _set_assets(args.assets)
     size = None if args.images is None else _parse_size(args.images)

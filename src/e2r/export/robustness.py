@@ -2,7 +2,7 @@
 
 :func:`robustness_scores` returns ``{criterion: (n,) float64}`` (a success fraction in [0, 1] per
 repertoire row, NaN where a grasp was not scored) or ``{}`` when the run has none. It reads
-``e2r.robustness.load_robustness(run_dir)`` (``robustness.npz`` + ``robustness.json``, written by
+``e2r.analysis.robustness.load_robustness(run_dir)`` (``robustness.npz`` + ``robustness.json``, written by
 ``e2r robustness``): every criterion's ``score(criterion, n)``. Without that module, or for a file
 in another layout, it falls back to ``DIR/robustness.npz`` read without pickle: ``<c>_score``
 arrays (or bare ``<c>`` arrays) placed on repertoire rows by ``grasp_index`` when present.
@@ -21,7 +21,7 @@ _NOT_SCORES = ("_trials", "_k", "_n", "_lo", "_hi", "_weighted")
 
 def _from_library(d: Path, n: int) -> dict[str, np.ndarray] | None:
     try:
-        from e2r.robustness import load_robustness
+        from e2r.analysis.robustness import load_robustness
     except ImportError:
         return None
     res = load_robustness(d)  # None without a file; E2RError (one line) when corrupt

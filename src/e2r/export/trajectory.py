@@ -68,7 +68,7 @@ def drawing_world(world):
     PyBullet, else a new PyBullet world of the same scene, which the caller closes."""
     if getattr(world, "backend", "pybullet") == "pybullet":
         return world
-    from e2r.sim import World
+    from e2r.physics.pybullet import PyBulletWorld as World
 
     return World(world.robot_spec, world.object_spec, world.sim)
 
@@ -120,7 +120,7 @@ def record_grasp(world, genome: np.ndarray, index: int = 0, stored_t_touch: int 
 
     ``view``: the PyBullet world that draws ``world`` (:func:`drawing_world`; required unless
     ``world`` is a PyBullet world, which draws itself). ``camera``: an object with
-    ``frame() -> (H, W, 3) uint8`` looking at ``view`` (e.g. :class:`e2r.replay._Camera`) to take an
+    ``frame() -> (H, W, 3) uint8`` looking at ``view`` (e.g. :class:`e2r.export.replay._Camera`) to take an
     image at every state. ``links_every``: also keep every link frame every that many states (0:
     never), for animating the robot.
     """

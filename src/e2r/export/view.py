@@ -173,7 +173,7 @@ def decimate(v: np.ndarray, f: np.ndarray, target_faces: int) -> tuple[np.ndarra
 
 def _shape_mesh(vs, hull: bool, target: int) -> tuple[np.ndarray, np.ndarray] | None:
     """Mesh of one pybullet visual shape (``getVisualShapeData`` row) in its link frame."""
-    from e2r.mesh_import import read_mesh
+    from e2r.assets.meshes import read_mesh
 
     geom, dims, fname, lpos, lorn = vs[2], vs[3], vs[4].decode(errors="replace"), vs[5], vs[6]
     if geom == 3:  # box: dims are full extents
@@ -279,8 +279,8 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
     from e2r.export import check_output
     from e2r.export.robustness import robustness_scores
     from e2r.export.trajectory import drawing_world, link_frames, record_grasp
-    from e2r.rundir import warn_if_other_system
-    from e2r.task import make_task
+    from e2r.runs.rundir import warn_if_other_system
+    from e2r.physics.task import make_task
 
     _, get_plotlyjs = _plotly()
     d = Path(d)

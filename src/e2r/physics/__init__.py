@@ -1,4 +1,11 @@
-"""Physics backends: one rollout definition (:mod:`e2r.physics.base`) over PyBullet or MuJoCo.
+"""The simulated task: one rollout definition (:mod:`e2r.physics.base`) over PyBullet or MuJoCo.
+
+* :mod:`e2r.physics.task`: ``make_task`` / ``GraspTask``: evaluate genome batches on a backend;
+* :mod:`e2r.physics.controller`: genome -> joint targets (way-points, closing time, frozen arm);
+* :mod:`e2r.physics.base`: the rollout's rules (success, descriptors, eligibility) over a small
+  physics interface;
+* :mod:`e2r.physics.pybullet`, :mod:`e2r.physics.mujoco`: the backends;
+* :mod:`e2r.physics.perturb`: perturbations of a rollout (robustness trials).
 
 :func:`make_world` builds the world of a backend by name. Simulators are imported only when their
 backend is built.

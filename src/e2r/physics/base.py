@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from e2r.controller import controller_for
+from e2r.physics.controller import controller_for
 from e2r.errors import AssetError, E2RError
 from e2r.outcome import Outcomes, apply_eligibility, canonical_quaternion, empty_outcomes
-from e2r.perturb import Perturbation, empty_perturbed
-from e2r.specs import ObjectSpec, RobotSpec, SimConfig
+from e2r.physics.perturb import Perturbation, empty_perturbed
+from e2r.assets.specs import ObjectSpec, RobotSpec, SimConfig
 
 SELF_COLLISION_DEPTH = 1e-3
 """m: robot link pairs penetrating deeper than this count as a self-collision."""
@@ -149,7 +149,7 @@ class PhysicsWorld(ABC):
     @abstractmethod
     def apply_perturbation(self, p: Perturbation) -> None:
         """Backend: change the restored scene as ``p`` says (object pose and dynamics, initial arm
-        joints; :mod:`e2r.perturb`); the next :meth:`restore` puts the settled values back."""
+        joints; :mod:`e2r.physics.perturb`); the next :meth:`restore` puts the settled values back."""
 
     @abstractmethod
     def object_dynamics(self) -> tuple[float, float, float, float]:
@@ -243,7 +243,7 @@ class PhysicsWorld(ABC):
         """Roll out a (n, d) batch of genomes; see :class:`e2r.outcome.Outcomes`.
 
         ``perturbations`` (one per genome, None entries allowed): each rollout is perturbed after the
-        restore (:mod:`e2r.perturb`) and the result is a :class:`e2r.perturb.PerturbedOutcomes`
+        restore (:mod:`e2r.physics.perturb`) and the result is a :class:`e2r.physics.perturb.PerturbedOutcomes`
         recording what was applied.
         """
         g = self.controller.check(genomes)

@@ -34,9 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from e2r.errors import AssetError, E2RError
-from e2r.perturb import Perturbation
+from e2r.physics.perturb import Perturbation
 from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, monitored_pairs
-from e2r.specs import ObjectSpec, RobotSpec, SimConfig
+from e2r.assets.specs import ObjectSpec, RobotSpec, SimConfig
 
 try:
     import mujoco
@@ -205,7 +205,7 @@ def check_collision_meshes(path: Path, what: str) -> None:
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError):
-        return  # PyBullet's loader (e2r.assets.check_model) reports an unreadable model
+        return  # PyBullet's loader (e2r.assets.packs.check_model) reports an unreadable model
     for col in root.iter("collision"):
         names = [m.get("filename") for m in col.iter("mesh") if m.get("filename")]
         names += [(u.text or "").strip() for u in col.iter("uri")]
@@ -232,7 +232,7 @@ def read_scene(robot: RobotSpec, obj: ObjectSpec, sim: SimConfig) -> SceneModel:
     read every link back (:class:`Link`)."""
     from e2r._pybullet import pb
     from e2r.physics.pybullet import PyBulletWorld
-    from e2r.specs import resolve_model
+    from e2r.assets.specs import resolve_model
 
     w = PyBulletWorld.__new__(PyBulletWorld)
     PhysicsWorld.__init__(w, robot, obj, sim)
@@ -569,7 +569,7 @@ class MuJoCoWorld(PhysicsWorld):
         super().__init__(robot, obj, sim)
         self.settings = st = settings or SETTINGS
         r = self.robot_spec
-        from e2r.specs import resolve_model
+        from e2r.assets.specs import resolve_model
 
         for what, path in ((f"robot {r.name!r}", resolve_model(r.root, r.model)),
                            (f"object {obj.name!r}", resolve_model(obj.root, obj.model))):

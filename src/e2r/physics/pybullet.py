@@ -12,11 +12,11 @@ import logging
 import numpy as np
 
 from e2r._pybullet import pb
-from e2r.assets import check_model
+from e2r.assets.packs import check_model
 from e2r.errors import AssetError, E2RError
-from e2r.perturb import Perturbation
+from e2r.physics.perturb import Perturbation
 from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, monitored_pairs
-from e2r.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
+from e2r.assets.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
 
 log = logging.getLogger(__name__)
 
@@ -290,7 +290,7 @@ class PyBulletWorld(PhysicsWorld):
         reaches the next one (measured: a mug left untouched ended up to 2e-7 m elsewhere, depending on
         which rollouts the world had run before, so a resumed run, whose fresh workers have another
         history, drifted away from the uninterrupted one). After a second pass every rollout ends as
-        in a freshly built world, whatever ran before (tested in tests/sim/test_history.py).
+        in a freshly built world, whatever ran before (tested in tests/physics/test_history.py).
         """
         c = self.cid
         if self._dynamics_changed:  # a perturbed rollout changed the object's dynamics: put them back

@@ -1,0 +1,9 @@
+"""Judging repertoires: campaign reports and their statistics, figures, robustness scores.
+
+* :mod:`e2r.analysis.report`: ``e2r compare --report-only`` / ``e2r plot``: tables, tests, figures;
+* :mod:`e2r.analysis.viz`: matplotlib figures of a run or a campaign;
+* :mod:`e2r.analysis.robustness`: ``e2r robustness`` and ``e2r select``: grasps re-run under
+  perturbations.
+
+The metrics themselves (AC, GC, statistics) are pure numpy in :mod:`e2r.metrics`.
+"""

@@ -1,0 +1,211 @@
+"""Bad input and I/O faults of ``e2r run`` / ``compare`` / ``replay`` / ``plot``: one line naming the
+problem and the fix, no traceback, nothing left behind, and a checkpoint that survives a full disk.
+
+The read-only and full-disk cases mount a tmpfs (they are skipped when not root or when mounting fails)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from e2r import E2RError, load_repertoire
+from e2r.cli import main
+from e2r.runs.run import RunConfig, run
+from e2r.runs.storage import load_tree
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_run import toy_evaluate  # noqa: E402
+
+SMALL = {"mu": 12, "lambda_": 6}
+
+
+def one_line_error(capsys, argv: list[str], *needles: str, code: int = 2) -> str:
+    """Run the CLI in-process; assert exit ``code`` and one stderr line holding every needle."""
+    assert main(argv) == code
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    assert err.startswith("e2r: ") and "Traceback" not in err
+    for n in needles:
+        assert n in err, (n, err)
+    return err
+
+
+# ------------------------------------------------------------------------------ configuration
+
+
+def test_toml_value_of_the_wrong_type(tmp_path, capsys):
+    (tmp_path / "c.toml").write_text('budget = "100"\n')
+    one_line_error(capsys, ["run", "--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "r")],
+                   "c.toml", "budget must be an integer", "'100' (a string)")
+    assert not (tmp_path / "r").exists()
+
+
+def test_set_value_of_the_wrong_type(tmp_path, capsys):
+    one_line_error(capsys, ["run", "--set", "sigma=abc", "--out", str(tmp_path / "r")],
+                   "hyper-parameter sigma must be a number", "'abc'", "--set sigma=0.1")
+    with pytest.raises(E2RError, match="mu must be an integer"):
+        RunConfig(params={"mu": 2.5}).resolved()
+    assert RunConfig(params={"sigma": 1}).resolved().params["sigma"] == 1  # an int is a number
+    assert not (tmp_path / "r").exists()
+
+
+def test_budget_message_names_mu_and_nothing_is_left(tmp_path, capsys):
+    for budget in ("0", "50"):
+        one_line_error(capsys, ["run", "--budget", budget, "--out", str(tmp_path / "r")],
+                       f"budget {budget} is smaller than the initial population", "mu = 100")
+    one_line_error(capsys, ["run", "--budget", "10", "--mu", "20", "--out", str(tmp_path / "r")], "mu = 20")
+    assert not (tmp_path / "r").exists()  # no empty run.log either
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    from e2r import __version__
+
+    assert capsys.readouterr().out.strip() == f"e2r {__version__}"
+
+
+def test_non_run_folder_needs_force(tmp_path, capsys):
+    d = tmp_path / "thesis"
+    d.mkdir()
+    (d / "chapter1.tex").write_text("keep me")
+    one_line_error(capsys, ["run", "--out", str(d), "--budget", "12", "--mu", "12"],
+                   "non-empty folder that is not an e2r run", "chapter1.tex", "--force")
+    assert sorted(p.name for p in d.iterdir()) == ["chapter1.tex"]
+    # with --force the run goes in, and the other files are kept
+    run(RunConfig(budget=24, params=SMALL), d, force=True, progress=False, evaluate=toy_evaluate)
+    assert (d / "chapter1.tex").read_text() == "keep me" and (d / "summary.json").exists()
+    # an empty folder is fine
+    (tmp_path / "empty").mkdir()
+    run(RunConfig(budget=24, params=SMALL), tmp_path / "empty", progress=False, evaluate=toy_evaluate)
+
+
+def test_second_interrupt_is_a_sentence():
+    from e2r.runs.run import _Signals
+
+    with _Signals("interrupted twice: stopped at once") as sig:
+        sig._handle(2, None)
+        with pytest.raises(KeyboardInterrupt, match="interrupted twice"):
+            sig._handle(2, None)
+
+
+# ------------------------------------------------------------------------------ genome and checkpoint files
+
+
+@pytest.mark.parametrize("kind", ["strings", "text", "npz", "pickle"])
+def test_bad_genome_files(tmp_path, capsys, kind):
+    p = tmp_path / "g.npy"
+    if kind == "strings":
+        np.save(p, np.array([["a", "b"]]))
+        needles = ("holds <U1 values", "not numbers")
+    elif kind == "text":
+        p.write_text("0.1 0.2 0.3\n")
+        needles = ("not a .npy file", "numpy.save")
+    elif kind == "npz":
+        with open(p, "wb") as fh:
+            np.savez(fh, g=np.zeros((1, 22)))
+        needles = ("an .npz archive",)
+    else:
+        np.save(p, np.array([{"x": 1}], dtype=object), allow_pickle=True)
+        needles = ("Python objects (pickled)",)
+    err = one_line_error(capsys, ["rollout", "--genomes", str(p)], str(p), *needles)
+    assert "allow_pickle" not in err
+
+
+def test_non_npz_checkpoint(tmp_path, capsys):
+    cfg = RunConfig(budget=24, params=SMALL)
+    run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    ck = tmp_path / "r" / "checkpoint.npz"
+    ck.write_text("this is not a checkpoint\n")
+    with pytest.raises(E2RError) as exc:
+        run(cfg, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
+    assert "not an .npz archive" in str(exc.value) and "allow_pickle" not in str(exc.value)
+    assert ck.read_text() == "this is not a checkpoint\n"  # left untouched
+    np.save(tmp_path / "pickled.npy", np.array([{"x": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(E2RError) as exc:
+        load_tree(tmp_path / "pickled.npy")
+    assert "allow_pickle" not in str(exc.value)
+
+
+def test_truncated_repertoire(tmp_path, capsys):
+    run(RunConfig(budget=120, seed=3, params={**SMALL, "g_r": 2}), tmp_path / "r", progress=False,
+        evaluate=toy_evaluate)
+    rep = tmp_path / "r" / "repertoire.npz"
+    data = rep.read_bytes()
+    rep.write_bytes(data[: len(data) // 2])
+    with pytest.raises(E2RError, match="truncated or damaged") as exc:
+        load_repertoire(tmp_path / "r")
+    assert "--resume" in str(exc.value)
+    one_line_error(capsys, ["replay", str(tmp_path / "r")], "repertoire.npz is truncated or damaged")
+    one_line_error(capsys, ["plot", str(tmp_path / "r")], "repertoire.npz is truncated or damaged")
+
+
+# ------------------------------------------------------------------------------ file systems
+
+
+def _mount_tmpfs(where: Path, options: str) -> None:
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a tmpfs needs root")
+    where.mkdir(parents=True, exist_ok=True)
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)], capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {res.stderr.strip()}")
+
+
+def _umount(where: Path) -> None:
+    subprocess.run(["umount", str(where)], capture_output=True)
+
+
+@pytest.fixture
+def ro_mount(tmp_path):
+    where = tmp_path / "ro"
+    _mount_tmpfs(where, "ro")
+    yield where
+    _umount(where)
+
+
+@pytest.fixture
+def small_mount(tmp_path):
+    where = tmp_path / "small"
+    _mount_tmpfs(where, "size=1m")
+    yield where
+    _umount(where)
+
+
+def test_out_on_a_read_only_file_system(ro_mount, capsys):
+    one_line_error(capsys, ["run", "--out", str(ro_mount / "x"), "--budget", "12", "--mu", "12"],
+                   f"cannot write the run directory {ro_mount / 'x'}", "Read-only file system", "another --out")
+    assert list(ro_mount.iterdir()) == []
+
+
+def test_out_that_cannot_be_created(capsys):
+    one_line_error(capsys, ["run", "--out", "/proc/nope", "--budget", "12", "--mu", "12"],
+                   "cannot write the run directory /proc/nope", "another --out")
+
+
+def test_full_disk_keeps_the_previous_checkpoint(small_mount):
+    d = small_mount / "r"
+    cfg = RunConfig(budget=400, seed=1, checkpoint_every=1, params={"mu": 200, "lambda_": 50})
+    run(cfg, d, progress=False, evaluate=toy_evaluate, stop_after=2)
+    before = (d / "checkpoint.npz").read_bytes()
+    st = os.statvfs(small_mount)
+    with open(small_mount / "filler", "wb") as fh:  # leave less room than a checkpoint takes
+        fh.write(b"\0" * max(0, st.f_bavail * st.f_frsize - len(before) // 4))
+    with pytest.raises(E2RError) as exc:
+        run(cfg, d, resume=True, progress=False, evaluate=toy_evaluate)
+    msg = str(exc.value)
+    assert "the disk is full" in msg and "previous checkpoint" in msg and "is intact" in msg
+    assert "generation 1, 250 rollouts" in msg and f"--resume {d}" in msg and "\n" not in msg
+    assert (d / "checkpoint.npz").read_bytes() == before
+    assert not list(d.glob("*.tmp"))
+    (small_mount / "filler").unlink()  # room again: the resume finishes and equals an uninterrupted run
+    s = run(cfg, d, resume=True, progress=False, evaluate=toy_evaluate)
+    assert s["finished"] and s["rollouts"] == 400
