@@ -95,10 +95,40 @@ def test_e2r_restarts_and_kdtree_backend_identical_to_reference_path():
     assert_same_state(new.state_dict(), ref.state_dict())
 
 
-def test_ns_brute_backend_untouched():
-    (new, ref), (info_new, info_ref) = run_both(NSMBS, 30, knn_backend="brute")
-    assert_same_infos(info_new, info_ref)
-    assert_same_state(new.state_dict(), ref.state_dict())
+@pytest.mark.parametrize("cls, backend", [(NSMBS, "auto"), (E2R, "auto"), (NS, "kdtree")])
+def test_incremental_path_agrees_with_brute_force(cls, backend):
+    """The kept k-d trees (``GrowingKnn``, the incremental path) against the brute-force backend,
+    which never keeps a tree: the same novelty up to rounding (the two compute distances by
+    different routines), hence the same survivors, archive additions, successes and population.
+    NSMBS's and E2R's descriptors (3 or 4 dims) are within ``KDTREE_MAX_DIM``, so ``"auto"`` takes
+    the incremental path; NS's one descriptor (17 dims) is above it and needs ``"kdtree"``."""
+    from e2r.core.novelty import KDTREE_MAX_DIM
+    from e2r.outcome import DESCRIPTORS
+
+    dims = [17] if cls is NS else [DESCRIPTORS[n] for n in cls.descriptor_names]
+    assert all(d <= KDTREE_MAX_DIM for d in dims) == (backend == "auto")
+    algos, logs = [], []
+    for knn in (backend, "brute"):
+        algo = cls(DIM, seed=5, mu=12, lambda_=8, knn_backend=knn)
+        algos.append(algo)
+        log: list[dict] = []
+        logs.append(log)
+        for _ in range(40):
+            x = algo.ask()
+            log.append(algo.tell(x, toy_outcomes(x)))
+    inc, brute = algos
+    # the incremental path was taken (it keeps one tree set per descriptor), brute force kept none
+    assert sorted(inc._archive_knn) == sorted(inc.descriptor_names) and brute._archive_knn == {}
+    assert all(inc._incremental_knn(d) and not brute._incremental_knn(d) for d in dims)
+    for a, b in zip(*logs):
+        for name in a["novelty"]:
+            np.testing.assert_allclose(a["novelty"][name], b["novelty"][name], rtol=1e-12, atol=1e-12)
+        for key in ("survived", "archived", "success"):
+            assert np.array_equal(a[key], b[key]), key
+    assert np.array_equal(inc.population, brute.population)
+    assert np.array_equal(inc.successes.genomes, brute.successes.genomes) and len(inc.successes) > 40
+    for name in inc.descriptor_names:
+        assert np.array_equal(inc.archive[name], brute.archive[name], equal_nan=True)
 
 
 def success_outcomes(n: int, rng: np.random.Generator, grid: bool):
