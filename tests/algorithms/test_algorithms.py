@@ -155,7 +155,22 @@ def test_seed_reproducibility(cls):
     run(cls(DIM, mu=12, lambda_=8, seed=np.random.SeedSequence(5)), 6, log=logs[1])
     run(cls(DIM, mu=12, lambda_=8, seed=6), 6, log=logs[2])
     assert all(np.array_equal(a, b) for a, b in zip(logs[0], logs[1]))
-    assert not np.array_equal(logs[0][0], logs[2][0])
+    assert all(not np.array_equal(a, b) for a, b in zip(logs[0], logs[2]))  # every batch, not just the first
+
+
+@pytest.mark.parametrize("cls", CLASSES)
+def test_seed_drives_every_stream_not_only_the_initial_population(cls):
+    """Generation 0 given (the same stored genomes for both seeds): the later batches of seeds 5
+    and 6 still differ, generation after generation, so the seed reaches the parent, mutation and
+    selection streams, not only the initial draw that the descendants would inherit."""
+    start = np.random.default_rng(0).uniform(-1, 1, (12, DIM))
+    logs = [[], []]
+    for seed, log in zip((5, 6), logs):
+        algo = cls(DIM, mu=12, lambda_=8, seed=seed)
+        algo.set_initial_genomes(start)
+        run(algo, 6, log=log)
+    assert np.array_equal(logs[0][0], start) and np.array_equal(logs[1][0], start)
+    assert all(not np.array_equal(a, b) for a, b in zip(logs[0][1:], logs[1][1:]))
 
 
 # ---------------------------------------------------------------------------------- checkpointing
@@ -233,14 +248,33 @@ def test_success_archive_holds_every_success(cls):
 @pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
 def test_novelty_archive_gets_n_a_random_valid_offspring(cls):
     algo = run(cls(DIM, mu=12, lambda_=8, n_a=3, seed=1), 1)
+    assert all(len(v) == 0 for v in algo.archive.values())  # generation 0 archives nothing
     x = algo.ask()
     out = toy_outcomes(x)
+    out.valid[[0, 2, 5]] = False  # invalid offspring: never archived
+    out = apply_eligibility(out)
     info = algo.tell(x, out)
-    assert info["archived"].sum() == min(3, out.valid.sum())
-    assert out.valid[info["archived"]].all()
+    rows = np.nonzero(info["archived"])[0]
+    assert len(rows) == 3 and not set(rows.tolist()) & {0, 2, 5}
     arch = algo.archive
-    assert all(len(v) == info["archived"].sum() for v in arch.values())
     assert set(arch) == set(algo.descriptor_names)
+    desc = algo.descriptors(out)
+    for name in arch:  # the archive holds exactly those offspring's descriptors, in row order
+        np.testing.assert_array_equal(arch[name], desc[name][rows])
+    # another generation appends its own 3 rows after them
+    x2 = algo.ask()
+    info2 = algo.tell(x2, toy_outcomes(x2))
+    rows2 = np.nonzero(info2["archived"])[0]
+    desc2 = algo.descriptors(toy_outcomes(x2))
+    for name in algo.archive:
+        np.testing.assert_array_equal(algo.archive[name], np.concatenate([desc[name][rows], desc2[name][rows2]]))
+    # draws differ between generations and seeds: the choice is random, not the first rows
+    picks = set()
+    for seed in range(6):
+        a = run(cls(DIM, mu=12, lambda_=8, n_a=3, seed=seed), 1)
+        xa = a.ask()
+        picks.add(tuple(np.nonzero(a.tell(xa, toy_outcomes(xa * 0.1))["archived"])[0].tolist()))
+    assert len(picks) > 1
 
 
 @pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
