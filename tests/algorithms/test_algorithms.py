@@ -396,8 +396,18 @@ def test_e2r_impatience_restart_batches():
 
 
 def test_e2r_no_restart_once_a_success_exists():
-    algo = run(E2R(DIM, mu=12, lambda_=8, seed=0, g_i=2, g_r=1000), 8)
-    assert len(algo.successes) > 0 and algo.n_restarts == 0
+    """The same run twice (g_i = 2, 8 ask/tell rounds): without any success, generations 2 and 4
+    start with a restart (init, g1, restart, g2, g3, restart, g4, g5); with a success from
+    generation 0 on, none does."""
+    sizes = {}
+    for succeed_after in (10**9, 0):
+        algo = E2R(DIM, mu=12, lambda_=8, seed=0, g_i=2, g_r=1000)
+        log: list = []
+        run(algo, 8, succeed_after=succeed_after, log=log)
+        sizes[succeed_after] = ([len(x) for x in log], algo.n_restarts, len(algo.successes))
+    assert sizes[10**9] == ([12, 8, 12, 8, 8, 12, 8, 8], 2, 0)
+    batches, restarts, n_s = sizes[0]
+    assert batches == [12] + [8] * 7 and restarts == 0 and n_s > 0
 
 
 def test_e2r_regeneration_picks_most_novel_successes():
