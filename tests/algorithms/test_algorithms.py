@@ -356,24 +356,47 @@ def test_ns_survivors_are_most_novel(archive_mode):
         np.testing.assert_array_equal(np.nonzero(info["archived"])[0], np.sort(most_novel(nov[12:], 3)))
 
 
+def line_outcomes(b1_x, b4_x, valid) :
+    """Valid untouched rollouts (only b1 and b4 eligible) whose b1 and b4 lie on the x axis at
+    the given abscissae; ``valid`` False rows are invalid (nothing eligible)."""
+    n = len(b1_x)
+    out = empty_outcomes(n, T)
+    out.valid[:] = valid
+    out.b1[:] = out.b4[:] = 0.0
+    out.b1[:, 0], out.b4[:, 0] = b1_x, b4_x
+    out.b2[:] = out.b3[:] = out.b5[:] = 0.0
+    return apply_eligibility(out)
+
+
 @pytest.mark.parametrize("cls", [NSMBS, E2R])
-def test_multi_descriptor_survivors_follow_multi_bc_select(cls):
-    algo = run(cls(DIM, **SMALL), 4)
-    pop, pop_out, arch = algo.population.copy(), algo.population_outcomes, algo.archive
-    arch = {n: v.copy() for n, v in arch.items()}
+def test_multi_descriptor_survivors_by_hand(cls):
+    """mu = lambda = 3, k = 1, no archive; pool = 3 parents + 3 offspring (row 5 invalid).
+    b1 x = [0, 0.1, 2, 4.5, 5]: novelty (distance to the nearest other) [0.1, 0.1, 1.9, 0.5, 0.5],
+    ranking 2, 3, 4, 0, 1 (ties to the lower row). b4 x = [0, 3, 3.2, 10, 6]: novelty
+    [3, 0.2, 0.2, 4, 2.8], ranking 3, 0, 4, 1, 2. NSMBS uses b1, b2, b3, b5: only b1 is eligible,
+    so every pick is on b1: rows 2, 3, 4. E2R's live descriptors are b1 and b4; seed 3's selection
+    stream draws b4, b4, b1 (asserted below): row 3, then row 0 (b4's next), then row 2 (b1's
+    head), so not b1's top three [2, 3, 4] nor b4's [3, 0, 4]."""
+    algo = cls(DIM, mu=3, lambda_=3, k=1, n_a=0, seed=3)
+    x0 = algo.ask()
+    algo.tell(x0, line_outcomes([0.0, 0.1, 2.0], [0.0, 3.0, 3.2], [True] * 3))
     x = algo.ask()
-    sel_rng = np.random.Generator(np.random.PCG64())
-    sel_rng.bit_generator.state = algo.state_dict()["rng"]["selection"]
-    out = toy_outcomes(x)
-    info = algo.tell(x, out)
-    desc = algo.descriptors(type(out).concatenate([pop_out, out]))
-    assert list(desc) == list(cls.descriptor_names)
-    nov = multi_novelty(desc, {n: np.concatenate([d, arch[n]]) for n, d in desc.items()}, 15, True)
-    for n in desc:
-        np.testing.assert_allclose(info["novelty"][n], nov[n][12:])
-    picked = multi_bc_select(nov, 12, sel_rng)
-    assert len(picked) == 12
-    np.testing.assert_array_equal(algo.population, np.concatenate([pop, x])[picked])
+    sel = np.random.Generator(np.random.PCG64())
+    sel.bit_generator.state = algo.state_dict()["rng"]["selection"]
+    info = algo.tell(x, line_outcomes([4.5, 5.0, 9.0], [10.0, 6.0, 9.0], [True, True, False]))
+    pool = np.concatenate([x0, x])
+    np.testing.assert_allclose(info["novelty"]["b1"], [0.5, 0.5, np.nan], rtol=1e-12)
+    for name in set(cls.descriptor_names) - {"b1", "b4"}:
+        assert np.isnan(info["novelty"][name]).all()
+    if cls is NSMBS:
+        expected = [2, 3, 4]
+    else:
+        np.testing.assert_allclose(info["novelty"]["b4"], [4.0, 2.8, np.nan], rtol=1e-12)
+        assert [int(sel.integers(2)) for _ in range(3)] == [1, 1, 0]  # b4, b4, b1 (live: b1, b4)
+        expected = [3, 0, 2]
+    np.testing.assert_array_equal(algo.population, pool[expected])
+    assert info["survived"].tolist() == [r in expected for r in (3, 4, 5)]
+    assert not info["archived"].any()
 
 
 # ---------------------------------------------------------------------------------- E2R specifics
