@@ -13,7 +13,7 @@ import pytest
 from e2r.algorithms import ALGORITHMS, E2R, NS, NSMBS, OPERATORS, RandomSearch
 from e2r.algorithms.base import OP_EXPLORE, OP_GAUSSIAN, OP_REFINE
 from e2r.core.novelty import multi_novelty
-from e2r.core.selection import most_novel, multi_bc_select
+from e2r.core.selection import most_novel
 from e2r.outcome import apply_eligibility, canonical_quaternion, empty_outcomes
 
 DIM = 10  # 3 way-points of 3 genes + closure gene
@@ -433,29 +433,53 @@ def test_e2r_no_restart_once_a_success_exists():
     assert batches == [12] + [8] * 7 and restarts == 0 and n_s > 0
 
 
+def success_line_outcomes(b4_x, b2_x, success=None):
+    """Rollouts whose b4 and b2 lie on the x axis at the given abscissae, b1, b3 and b5 equal for
+    all (so their novelty is 0: the nearest other is a duplicate); successes unless ``success``."""
+    n = len(b4_x)
+    out = empty_outcomes(n, T)
+    ok = np.ones(n, bool) if success is None else np.asarray(success)
+    out.valid[:] = True
+    out.touched[:] = out.success[:] = ok
+    out.t_touch[ok] = 2
+    out.b1[:] = out.b2[:] = out.b4[:] = 0.0
+    out.b4[:, 0], out.b2[:, 0] = b4_x, b2_x
+    out.b3[:] = out.b5[:] = [0.0, 0.0, 0.0, 1.0]
+    out.ee_path[:] = 0.0
+    return apply_eligibility(out)
+
+
 def test_e2r_regeneration_picks_most_novel_successes():
-    algo = run(E2R(DIM, mu=12, lambda_=8, seed=4, g_r=3), 3)  # initial population, generations 1, 2
-    n_s = len(algo.successes)
-    assert n_s >= 2
-    x = algo.ask()  # generation 3: regenerate, then offspring
-    assert algo.n_regenerations == 1
-    idx = algo.last_regeneration
-    n_r = max(1, min(12, n_s) // 2)
-    assert len(idx) == min(2 * n_r, n_s) and len(set(idx.tolist())) == len(idx)
-    np.testing.assert_array_equal(algo.population, algo.successes.genomes[idx])
+    """By hand, k = 1 (novelty = distance to the nearest other success), mu = 4, g_r = 1.
+    Generation 0: successes 0..2, b4 x = [0, 1, 5] (novelty [1, 1, 4]), b2 x = [0, 3, 3.2]
+    ([3, 0.2, 0.2]); n_R = max(1, 3 // 2) = 1: approach row 2, prehension row 0.
+    Generation 1 adds successes 3..5, b4 x = [5.1, 10, 2.5], b2 x = [7, 0.5, 9]. Exact b4 novelty
+    [1, 1, 0.1, 0.1, 4.9, 1.5]; n_R = 2: approach rows 4, 5. Exact b2 novelty
+    [0.5, 0.2, 0.2, 2, 0.5, 2], rows 4, 5 left out: prehension rows 3, 0. The kept values of rows
+    0..2 are upper bounds now (the archive had more than k points): row 2's 4 and row 0's 3 rank
+    first until recomputed (0.1 and 0.5), row 1 never ranks high enough to be recomputed."""
+    algo = E2R(DIM, mu=4, lambda_=3, k=1, n_a=0, g_r=1, seed=0)
+    x0 = algo.ask()
+    algo.tell(x0, success_line_outcomes([0.0, 1.0, 5.0, 0.0], [0.0, 3.0, 3.2, 0.0], [True, True, True, False]))
+    x1 = algo.ask()  # generation 1: regenerate, then offspring
+    assert algo.n_regenerations == 1 and algo.last_regeneration.tolist() == [2, 0]
+    np.testing.assert_array_equal(algo.population, x0[[2, 0]])
+    info = algo.tell(x1, success_line_outcomes([5.1, 10.0, 2.5], [7.0, 0.5, 9.0]))
+    assert set(info["operator"].tolist()) <= {OP_EXPLORE, OP_REFINE}  # after the first success
+    x2 = algo.ask()
+    assert algo.n_regenerations == 2 and algo.last_regeneration.tolist() == [4, 5, 3, 0]
+    np.testing.assert_array_equal(algo.population, np.concatenate([x1[[1, 2, 0]], x0[[0]]]))
     assert algo.population_outcomes.success.all()
-    out = algo.successes.outcomes
-    d = {n: getattr(out, n) for n in ("b2", "b3", "b4", "b5")}
-    nov = multi_novelty(d, d, 15, True)
-    approach = most_novel(nov["b4"] + nov["b5"], n_r)
-    np.testing.assert_array_equal(idx[:n_r], approach)
-    prehension = nov["b2"] + nov["b3"]
-    prehension[approach] = np.nan
-    np.testing.assert_array_equal(idx[n_r:], most_novel(prehension, n_r))
-    # the offspring descend from the regenerated population (refine/explore mutations)
-    info = algo.tell(x, toy_outcomes(x))
-    assert set(info["operator"].tolist()) <= {OP_EXPLORE, OP_REFINE}
-    assert algo.n_evaluated == 12 + 3 * 8  # regenerated individuals are not re-evaluated
+    # the upper-bound path was taken: success 1's b4 value is still the generation-0 bound
+    assert algo._success_novelty["b4"].fresh.tolist() == [True, False, True, True, True, True]
+    assert algo._success_novelty["b4"].bound[1] == 1.0
+    algo.tell(x2, success_line_outcomes([0.0] * 3, [0.0] * 3, [False] * 3))
+    assert algo.n_evaluated == 4 + 3 + 3  # regenerated individuals are not re-evaluated
+    # the reference path (all-against-all at every regeneration) picks the same
+    ref = E2R(DIM, mu=4, lambda_=3, k=1, n_a=0, g_r=1, seed=0)
+    ref.reference_knn = True
+    ref.successes.add(algo.successes.genomes, algo.successes.outcomes, algo.successes.rollout_index, 1)
+    assert ref.regeneration_indices().tolist() == [4, 5, 3, 0]
 
 
 def test_e2r_mutate_er_block_sigmas():
