@@ -69,6 +69,36 @@ def test_multi_bc_select_descriptor_choice_is_not_proportional():
     assert 4.0 < np.mean(counts) < 6.0
 
 
+class ScriptedRng:
+    """Stands in for the Generator: ``integers(n)`` returns the next scripted draw (checked < n)
+    and records each ``n`` (the number of live descriptors at that pick)."""
+
+    def __init__(self, draws):
+        self.draws, self.asked = list(draws), []
+
+    def integers(self, n):
+        self.asked.append(n)
+        d = self.draws.pop(0)
+        assert 0 <= d < n
+        return d
+
+
+def test_multi_bc_select_skips_candidates_taken_on_another_descriptor():
+    """a ranks rows 0, 1, 2 (novelty 3, 2, 1), b ranks 0, 2, 1 (3, 2, 1). Draws a, b, a:
+    pick 1 on a is row 0, which is also b's head; pick 2 on b skips row 0 (taken on a) and takes
+    row 2; pick 3 on a skips row 0 and takes row 1. Then only a row ineligible on a is left, on b
+    only: c is eligible on row 0 alone and runs out as soon as a takes it."""
+    a = np.array([3.0, 2.0, 1.0, np.nan])
+    b = np.array([3.0, 1.0, 2.0, 0.5])
+    r = ScriptedRng([0, 1, 0, 0])
+    assert multi_bc_select({"a": a, "b": b}, 4, r).tolist() == [0, 2, 1, 3]
+    assert r.asked == [2, 2, 2, 1]  # a has nothing left once 0, 1, 2 are taken: b alone is live
+    c = np.array([5.0, np.nan, np.nan, np.nan])
+    r = ScriptedRng([0, 0, 0])
+    assert multi_bc_select({"a": a, "c": c}, 3, r).tolist() == [0, 1, 2]
+    assert r.asked == [2, 1, 1]  # c's only candidate was taken on a: c drops out of the draw
+
+
 def test_multi_bc_select_deterministic_given_rng():
     nov = {"x": rng(4).random(80), "y": rng(5).random(80)}
     assert np.array_equal(multi_bc_select(nov, 40, rng(7)), multi_bc_select(nov, 40, rng(7)))
