@@ -45,8 +45,28 @@ def test_initial_configuration_is_away_from_the_object(claw_task):
     assert ee[2] > w.robot_spec.scene.top_z + 0.5  # far above the table: no pre-positioning
 
 
+def assert_touch_rules(task, genomes, out):
+    """What the controller guarantees of any rollout: the closing step is the genome's
+    (``closing_step``, in 0..S); a touch is recorded at a control step, so touched implies
+    0 <= t_touch < T and untouched implies t_touch == -1; success implies touched implies valid;
+    and the stored descriptors follow (b2 and b5 defined iff touched, b3 iff success, b1 and b4
+    iff valid)."""
+    c = task.controller
+    np.testing.assert_array_equal(out.t_close, [c.closing_step(g) for g in c.check(genomes)])
+    assert ((out.t_close >= 0) & (out.t_close <= c.S)).all()
+    t = out.t_touch
+    assert ((0 <= t[out.touched]) & (t[out.touched] < c.T)).all()
+    assert (t[~out.touched] == -1).all()
+    assert not (out.success & ~out.touched).any() and not (out.touched & ~out.valid).any()
+    defined = {name: ~np.isnan(getattr(out, name)).any(axis=1) for name in ("b1", "b2", "b3", "b4", "b5")}
+    for name, flag in (("b1", out.valid), ("b2", out.touched), ("b3", out.success), ("b4", out.valid),
+                       ("b5", out.touched)):
+        np.testing.assert_array_equal(defined[name], flag, err_msg=name)
+
+
 def test_never_touching_genome_leaves_object_unmoved(claw_task, claw_genomes):
     out = claw_task.evaluate(claw_genomes["no_touch"])
+    assert_touch_rules(claw_task, claw_genomes["no_touch"], out)
     assert out.valid[0] and not out.touched[0] and not out.success[0]
     assert out.t_touch[0] == -1
     np.testing.assert_allclose(out.b1[0], claw_task.world.info.rest_position, atol=1e-3)
@@ -62,6 +82,7 @@ def test_never_touching_genome_leaves_object_unmoved(claw_task, claw_genomes):
 
 def test_pushing_genome_touches_without_success(claw_task, claw_genomes):
     out = claw_task.evaluate(claw_genomes["push"])
+    assert_touch_rules(claw_task, claw_genomes["push"], out)
     assert out.valid[0] and out.touched[0] and not out.success[0]
     assert out.t_touch[0] == claw_genomes["push_t_touch"][0]
     assert np.linalg.norm(out.b1[0] - np.array(claw_task.world.info.rest_position)) > 0.01
@@ -80,7 +101,7 @@ def test_stored_grasps_succeed(claw_task, claw_genomes):
     assert out.success.all() and out.valid.all() and out.touched.all()
     np.testing.assert_array_equal(out.t_touch, claw_genomes["success_t_touch"])
     assert (out.lift >= claw_task.robot.success.lift_height).all()
-    assert (out.t_touch <= out.t_close + claw_task.controller.C + claw_task.controller.T).all()
+    assert_touch_rules(claw_task, g, out)
     for convention in ("qd_grasp", "morel"):  # a success has all five under both conventions
         for name in ("b1", "b2", "b3", "b4", "b5"):
             assert out.eligible_under(convention)[name].all() and not np.isnan(getattr(out, name)).any()
@@ -98,12 +119,14 @@ def test_stored_grasps_succeed(claw_task, claw_genomes):
 
 def test_failed_grasp_keeps_its_outcome(claw_task, claw_genomes):
     out = claw_task.evaluate(claw_genomes["failed_grasps"])
+    assert_touch_rules(claw_task, claw_genomes["failed_grasps"], out)
     assert not out.success.any()
     np.testing.assert_array_equal(out.t_touch, claw_genomes["failed_grasps_t_touch"])
 
 
 def test_self_collision_ends_rollout_as_invalid(claw_task, claw_genomes):
     out = claw_task.evaluate(claw_genomes["self_collision"])
+    assert_touch_rules(claw_task, claw_genomes["self_collision"], out)
     assert out.self_collision.all() and not out.valid.any() and not out.success.any()
     for mask in out.eligible.values():
         assert not mask.any()
