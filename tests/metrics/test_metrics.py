@@ -303,11 +303,27 @@ def test_mean_ci_student_t():
     m, lo, hi = M.mean_ci([1.0, 2.0, 3.0])
     h = 4.302652729911275 / math.sqrt(3)  # t(0.975, 2) * s / sqrt(n), s = 1
     assert (m, lo, hi) == pytest.approx((2.0, 2.0 - h, 2.0 + h))
+    # n >= 2 equal values: s = 0, so the t-interval m +- t * s / sqrt(n) is zero-width (documented)
     assert M.mean_ci([4.0, 4.0]) == (4.0, 4.0, 4.0)
+    assert M.mean_ci([0.0] * 5, 0.99) == (0.0, 0.0, 0.0)
+    # n == 1: no sample std, no interval: NaN bounds, not a zero-width interval at the value
     m, lo, hi = M.mean_ci([7.0])
     assert m == 7.0 and math.isnan(lo) and math.isnan(hi)
     with pytest.raises(E2RError):
         M.mean_ci([])
+
+
+def test_holm_known_answers():
+    # sorted 0.01, 0.03, 0.04: 3 x 0.01 = 0.03; 2 x 0.03 = 0.06; max(0.06, 1 x 0.04) = 0.06
+    np.testing.assert_allclose(M.holm([0.01, 0.04, 0.03]), [0.03, 0.06, 0.06], rtol=1e-12)
+    # sorted 0.001, 0.02, 0.5, 0.6: 0.004; 0.06; min(1, 2 x 0.5) = 1; max(1, 0.6) = 1 (step-down)
+    np.testing.assert_allclose(M.holm([0.5, 0.001, 0.02, 0.6]), [1.0, 0.004, 0.06, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(M.holm([0.02, 0.02]), [0.04, 0.04], rtol=1e-12)  # ties
+    assert M.holm([0.3]).tolist() == [0.3] and M.holm([]).shape == (0,)
+    with pytest.raises(E2RError, match="p-values in"):
+        M.holm([0.1, float("nan")])
+    with pytest.raises(E2RError, match="p-values in"):
+        M.holm([1.2])
 
 
 def test_mann_whitney_known_answers_with_ties():

@@ -12,7 +12,7 @@
 * **Curves against rollouts** (:func:`coverage_curves`, :func:`repertoire_curves`): successes, AC and
   GC after the first ``c`` rollouts of a run, for many checkpoints ``c`` at once, in O(n log n).
 * **Campaign statistics**: :func:`wilson_interval`, :func:`mean_ci` (Student t),
-  :func:`mann_whitney` (two-sided Mann-Whitney U).
+  :func:`mann_whitney` (two-sided Mann-Whitney U), :func:`holm` (Holm-Bonferroni adjusted p-values).
 
 Paths can be given as a list of ``(len_i, 3)`` arrays, as a flat ``(m, 3)`` array plus ``offsets``
 ``(n + 1,)`` (path ``i`` is ``flat[offsets[i]:offsets[i + 1]]``, the layout of ``repertoire.npz``),
@@ -31,13 +31,13 @@ from e2r.metrics.coverage import (AC_CELL, GC_VOXEL, CoverageTracker, approach_c
                                   mesh_surface_voxels, n_cells, repertoire_curves, snap_to_surface, split_paths,
                                   surface_voxels, visited_cells)
 from e2r.metrics.records import flatten_record, load_metrics, read_metrics_jsonl
-from e2r.metrics.stats import (MANN_WHITNEY_EXACT_MAX, mann_whitney, mean_ci, repertoire_size,
+from e2r.metrics.stats import (MANN_WHITNEY_EXACT_MAX, holm, mann_whitney, mean_ci, repertoire_size,
                                rollouts_to_first_success, run_success, wilson_interval)
 
 __all__ = [
     "AC_CELL", "GC_VOXEL", "MANN_WHITNEY_EXACT_MAX", "CoverageTracker", "MetricsError", "approach_coverage",
     "as_flat_paths", "cell_centers", "cell_ids", "contact_voxels", "coverage_curves", "flatten_record",
-    "grasp_coverage", "grid_shape", "load_metrics", "mann_whitney", "mean_ci", "mesh_surface_voxels", "n_cells",
+    "grasp_coverage", "grid_shape", "holm", "load_metrics", "mann_whitney", "mean_ci", "mesh_surface_voxels", "n_cells",
     "read_metrics_jsonl", "read_obj", "repertoire_curves", "repertoire_size", "rollouts_to_first_success",
     "run_success", "sample_mesh_surface", "snap_to_surface", "split_paths", "surface_voxels", "triangle_areas",
     "visited_cells", "wilson_interval",

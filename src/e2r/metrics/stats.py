@@ -1,4 +1,5 @@
-"""Success rate, repertoire size and the campaign statistics (Wilson, Student t, exact Mann-Whitney U)."""
+"""Success rate, repertoire size and the campaign statistics (Wilson, Student t, exact Mann-Whitney U,
+Holm-Bonferroni)."""
 
 from __future__ import annotations
 
@@ -91,8 +92,13 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
 
 
 def mean_ci(values: Iterable[float], confidence: float = 0.95) -> tuple[float, float, float]:
-    """``(mean, lo, hi)``: mean and Student-t confidence interval of ``values`` (sample std, ddof=1);
-    bounds are NaN for a single value."""
+    """``(mean, lo, hi)``: mean and Student-t confidence interval of ``values`` (sample std, ddof=1).
+
+    With n >= 2 values that are all equal the sample std is 0, so the t-interval is, by its
+    definition, zero-width: ``(m, m, m)`` (the data show no spread; it is not a claim of certainty,
+    and a report should show n beside it). With a single value the sample std, hence the interval,
+    is undefined: the bounds are NaN (not a zero-width interval). An empty sample raises
+    :class:`~e2r.errors.MetricsError`."""
     from scipy.stats import t
 
     v = np.asarray(list(values) if not isinstance(values, np.ndarray) else values, dtype=np.float64).reshape(-1)
@@ -107,6 +113,25 @@ def mean_ci(values: Iterable[float], confidence: float = 0.95) -> tuple[float, f
         return m, m, m
     h = float(t.ppf(0.5 + confidence / 2.0, len(v) - 1)) * sem
     return m, m - h, m + h
+
+
+def holm(p_values: Iterable[float]) -> np.ndarray:
+    """Holm-Bonferroni adjusted p-values of a family of ``m`` tests, in the input order.
+
+    With the raw p-values sorted ascending, ``p_(1) <= ... <= p_(m)``, the adjusted value of the
+    i-th is ``max_{j <= i} min(1, (m - j + 1) p_(j))`` (step-down; monotone in the raw p). Rejecting
+    where the adjusted value is below alpha controls the family-wise error rate at alpha, under any
+    dependence between the tests. Example: ``[0.01, 0.04, 0.03]`` gives ``[0.03, 0.06, 0.06]``.
+    An empty family gives an empty array; NaN or values outside [0, 1] raise MetricsError."""
+    p = np.asarray(list(p_values) if not isinstance(p_values, np.ndarray) else p_values, np.float64).reshape(-1)
+    if np.isnan(p).any() or (p < 0).any() or (p > 1).any():
+        raise MetricsError(f"holm needs p-values in [0, 1], got {p.tolist()}")
+    m = len(p)
+    order = np.argsort(p, kind="stable")
+    scaled = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    out = np.empty(m)
+    out[order] = np.maximum.accumulate(scaled)
+    return out
 
 
 def _rank_sum_counts(doubled_ranks: np.ndarray, n1: int) -> np.ndarray:
