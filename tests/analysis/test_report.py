@@ -126,8 +126,11 @@ def test_files_written(campaign_dir):
     assert "Budget 100 rollouts per run" in md and "`mu=20`" in md and "How to read" in md
     assert "Missing runs" not in md
     # every E2R seed beats every random seed: p and min. p print as the same number
-    assert "| 0.1 (E2R higher) | 0.1 (E2R higher) | 0.1 (E2R higher) | 3 / 3 | 0.1 |" in md
-    assert "2 / C(n1 + n2, n1) is the smallest p" in md
+    # raw p / Holm p over the report's 3 tests (3 x 0.1), not bold: adjusted p >= 0.05
+    assert "| 0.1 / 0.3 (E2R higher) | 0.1 / 0.3 (E2R higher) | 0.1 / 0.3 (E2R higher) | 3 / 3 | 0.1 |" in md
+    assert "Holm-Bonferroni adjusted value over the family of all 3 E2R-vs-baseline tests of this report" in md
+    assert "failed, unfinished and missing runs are left out, not counted as 0" in md
+    assert "2 / C(n1 + n2, n1) is the smallest raw p" in md
 
 
 def test_per_run_numbers(campaign_dir):
@@ -185,6 +188,9 @@ def test_significance(campaign_dir):
         # every E2R seed beats every random seed: the smallest two-sided exact p for 3 vs 3, 2 / C(6, 3)
         assert row[key]["higher"] == "e2r"
         assert row[key]["p"] == pytest.approx(0.1)
+        # Holm over the family of 3 equal p-values: 3 x 0.1, then max(0.3, 2 x 0.1), max(0.3, 0.1)
+        assert row[key]["p_holm"] == pytest.approx(0.3)
+    assert doc["multiple_comparisons"]["m"] == 3 and doc["multiple_comparisons"]["method"] == "holm-bonferroni"
     assert row["min_p"] == pytest.approx(0.1)
     assert all(row[key]["p"] >= row["min_p"] - 1e-12 for key in ("repertoire_size", "ac", "gc"))
     assert report.min_p_value(5, 5) == pytest.approx(0.0079, abs=5e-5)
@@ -194,6 +200,57 @@ def test_significance(campaign_dir):
     assert mann_whitney([2, 2, 3], [1, 1, 1, 1]) == pytest.approx(report.min_p_value(3, 4))
     c = Campaign(robots=[ROBOT], objects=[OBJ], algos=["random"], seeds=[0], budget=BUDGET)
     assert report.significance(doc["runs"], c) == []
+
+
+def test_holm_family_is_every_test_of_the_report():
+    """Two objects, one baseline, three metrics: object A's E2R runs [4, 6, 8] all above the
+    baseline's [0, 1, 2] (p = 2 / C(6, 3) = 0.1 on each metric), object B's all equal (p = 1), and
+    B's baseline has no GC value: that test is not in the family, m = 5. Holm: sorted 0.1, 0.1,
+    0.1, 1, 1 -> 5 x 0.1 = 0.5, max(0.5, 0.4), max(0.5, 0.3); then min(1, 2 x 1), 1. A per-object
+    family would give 0.3 for A."""
+    c = Campaign(robots=[ROBOT], objects=["A", "B"], algos=["e2r", "random"], seeds=[0, 1, 2], budget=BUDGET)
+    runs = []
+    for seed, (hi, lo) in enumerate(((4, 0), (6, 1), (8, 2))):
+        for algo, v in (("e2r", hi), ("random", lo)):
+            runs.append({"status": "ok", "robot": ROBOT, "object": "A", "algo": algo, "seed": seed,
+                         "repertoire_size": v, "ac": v / 10, "gc": v})
+        for algo in ("e2r", "random"):
+            runs.append({"status": "ok", "robot": ROBOT, "object": "B", "algo": algo, "seed": seed,
+                         "repertoire_size": 1, "ac": 0.1, "gc": None if algo == "random" else 1})
+    runs.append({"status": "missing", "robot": ROBOT, "object": "A", "algo": "random", "seed": 3})
+    a, b = report.significance(runs, c)
+    assert report.family_size([a, b]) == 5 and b["gc"] is None
+    for key in report.TEST_KEYS:
+        assert a[key]["p"] == pytest.approx(0.1) and a[key]["p_holm"] == pytest.approx(0.5)
+    for key in ("repertoire_size", "ac"):
+        assert b[key]["p"] == 1.0 and b[key]["p_holm"] == 1.0
+    assert report._p_text(a["ac"]) == "0.1 / 0.5 (E2R higher)"
+    assert report._p_text({"p": 0.01, "p_holm": 0.03, "higher": "baseline"}) == "**0.01 / 0.03** (baseline higher)"
+    assert report._p_text({"p": 0.01, "p_holm": 0.06, "higher": "e2r"}) == "0.01 / 0.06 (E2R higher)"  # bold: adjusted
+
+
+def test_failed_runs_are_left_out_not_counted_as_zero(tmp_path):
+    """E2R seeds 0 and 1 finished with 2 and 4 grasps, seed 2 failed (failed.json) after finding
+    some: the cell is the mean of 2 and 4 over n = 2, not (2 + 4 + 0) / 3; random seed 0 finished
+    without a grasp and counts, with 0."""
+    out = tmp_path / "c"
+    out.mkdir()
+    c = Campaign(robots=[ROBOT], objects=[OBJ], algos=["e2r", "random"], seeds=[0, 1, 2], budget=BUDGET)
+    (out / "campaign.json").write_text(json.dumps(c.to_dict()))
+    for seed, n in ((0, 2), (1, 4), (2, 8)):
+        write_run(run_dir(out, ROBOT, OBJ, "e2r", seed), "e2r", seed, e2r_successes(2)[:n])
+        write_run(run_dir(out, ROBOT, OBJ, "random", seed), "random", seed, random_successes(seed))
+    (run_dir(out, ROBOT, OBJ, "e2r", 2) / "failed.json").write_text(json.dumps({"exit": 1, "reason": "boom"}))
+    report.write_report(out, geometry=GEOM, figures=False)
+    doc = json.loads((out / "report.json").read_text())
+    e, r = cell(doc, "e2r"), cell(doc, "random")
+    assert e["repertoire_size"]["n"] == 2 and e["repertoire_size"]["mean"] == pytest.approx(3.0)
+    assert e["n_missing"] == 1 and e["missing_seeds"] == [2]
+    assert r["repertoire_size"]["n"] == 3 and r["repertoire_size"]["mean"] == pytest.approx(1.0)  # 0, 1, 2
+    (t,) = doc["tests"]
+    assert (t["n_e2r"], t["n_baseline"]) == (2, 3)
+    md = (out / "report.md").read_text()
+    assert "failed, unfinished and missing runs are left out, not counted as 0" in md and "boom" in md
 
 
 def test_runs_csv(campaign_dir):

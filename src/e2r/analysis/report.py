@@ -5,13 +5,17 @@ writes, into that directory:
 
 * ``report.md``: per robot, a table per object x algorithm (run success rate with its 95 % Wilson
   interval; repertoire size, approach coverage AC, grasp coverage GC as mean and 95 % Student-t
-  interval over seeds; median rollouts to the first success), the E2R-vs-baseline Mann-Whitney U
-  p-values, links to the figures and the list of missing runs;
+  interval over the finished seeds; median rollouts to the first success), the E2R-vs-baseline
+  Mann-Whitney U p-values beside their Holm-Bonferroni adjusted values (the family: every such test
+  of the report), links to the figures and the list of missing runs;
 * ``report.json``: every per-run number, the per-run curves against rollouts and the aggregates;
 * ``runs.csv``: one row per run (missing runs included, with the reason);
 * ``fig1_paths_<robot>_<object>.png`` (successful end-effector paths up to touch, one panel per
   algorithm), ``fig3_success_<robot>.png`` (success rate and repertoire size bars),
   ``fig4_coverage_<robot>_<object>.png`` (AC and GC against rollouts, mean +- std over seeds).
+
+Failed, unfinished and missing runs are left out of every aggregate and test (not counted as 0) and
+listed under "Missing runs"; a finished run without a grasp counts, with 0.
 
 Every number is measured at the campaign's budget: successes whose 0-based rollout index is
 >= budget (from a run extended beyond it) are left out, so all runs are compared on equal terms.
@@ -358,8 +362,10 @@ def aggregate(records: list[dict]) -> dict:
     """Aggregates of one (robot, object, algo) cell from its per-seed ``records`` (any status).
 
     ``run_success``: ``{k, n, rate, lo, hi}`` (Wilson); ``repertoire_size``, ``ac``, ``gc``,
-    ``gc_fraction``: :func:`_mean_ci` over the finished seeds (failed runs count as 0; bounds clipped
-    to the metric's range, e.g. >= 0);
+    ``gc_fraction``: :func:`_mean_ci` over the finished seeds (bounds clipped to the metric's range,
+    e.g. >= 0). Only finished runs (status "ok") enter: failed, unfinished and missing runs are left
+    out, not counted as 0 (``n_missing`` / ``missing_seeds`` name them); a finished run without a
+    grasp counts, with 0;
     ``first_success_rollouts``: ``{median, n_found, n}`` over the runs that found a success.
     """
     ok = [r for r in records if r["status"] == "ok"]
@@ -406,8 +412,10 @@ def significance(runs: list[dict], c: Campaign, reference: str = REFERENCE) -> l
     on :data:`TEST_KEYS` over the finished seeds. Empty when ``reference`` is not in the campaign.
 
     Each row: robot, object, baseline, n_e2r, n_baseline, min_p and per metric
-    ``{p, mean_e2r, mean_baseline, higher}`` (``higher``: "e2r", "baseline" or "equal"; None when a
-    side has no value).
+    ``{p, p_holm, mean_e2r, mean_baseline, higher}`` (``higher``: "e2r", "baseline" or "equal"; None
+    when a side has no value). ``p_holm``: the Holm-Bonferroni adjusted p-value over the family of
+    every test returned (all robots, objects, baselines and metrics with a value; their number is
+    :func:`family_size`), so that "adjusted p < 0.05" holds the family-wise error rate at 5 %.
     """
     if reference not in c.algos:
         return []
@@ -436,7 +444,15 @@ def significance(runs: list[dict], c: Campaign, reference: str = REFERENCE) -> l
                     row[key] = {"p": metrics.mann_whitney(a, b), "mean_e2r": ma, "mean_baseline": mb,
                                 "higher": "equal" if ma == mb else (reference if ma > mb else "baseline")}
                 rows.append(row)
+    family = [row[key] for row in rows for key in TEST_KEYS if row[key] is not None]
+    for t, q in zip(family, metrics.holm([t["p"] for t in family])):
+        t["p_holm"] = float(q)
     return rows
+
+
+def family_size(tests: list[dict]) -> int:
+    """Number of tests in the Holm-Bonferroni family of :func:`significance`'s rows."""
+    return sum(row[key] is not None for row in tests for key in TEST_KEYS)
 
 
 @dataclass
@@ -776,18 +792,20 @@ def _seeds_text(seeds: list[int]) -> str:
 
 
 def _p_text(t: dict | None) -> str:
+    """``p / Holm p (direction)``, bold where the Holm-adjusted p < 0.05."""
     if t is None:
         return "n/a"
     arrow = {"e2r": "E2R higher", "baseline": "baseline higher", "equal": "equal means"}[t["higher"]]
-    p = f"{t['p']:.3g}"
-    return f"**{p}** ({arrow})" if t["p"] < 0.05 else f"{p} ({arrow})"
+    p = f"{t['p']:.3g} / {t['p_holm']:.3g}"
+    return f"**{p}** ({arrow})" if t["p_holm"] < 0.05 else f"{p} ({arrow})"
 
 
 HOW_TO_READ = (
     "How to read: one row per object and algorithm over its finished seeds, all measured at the budget; "
     "run success = runs with >= 1 grasp, k/n and 95 % Wilson interval; the other columns are the mean over "
-    "seeds [95 % Student-t interval, clipped at 0] with failed runs counted as 0; AC = % of the 4 cm cells of "
-    "the operational space visited by successful end-effector paths up to touch; GC = 1 cm object-frame voxels "
+    "finished seeds [95 % Student-t interval, clipped at 0; none with one seed]: failed, unfinished and missing "
+    "runs are left out, not counted as 0 (they are listed at the end), a finished run without a grasp counts "
+    "as 0; AC = % of the 4 cm cells of the operational space visited by successful end-effector paths up to touch; GC = 1 cm object-frame voxels "
     "holding a first contact (count, and % of the object's surface voxels); first success = median rollouts "
     "up to and including the first grasp, over the runs that found one (found/n)."
 )
@@ -826,9 +844,12 @@ def _markdown(out: Path, c: Campaign, data: _Data, cells: list[dict], tests: lis
         rows = [t for t in tests if t["robot"] == robot]
         if rows:
             lines += ["### E2R against each baseline", "",
-                      "Mann-Whitney U, two-sided exact p-value over seeds, ties included (bold: p < 0.05; "
-                      "`min. p` = 2 / C(n1 + n2, n1) is the smallest p these seed counts allow, reached when "
-                      "every E2R run is above every baseline run or below it).", "",
+                      "Mann-Whitney U over seeds, each cell `p / Holm p`: the two-sided exact p-value, ties "
+                      "included, then its Holm-Bonferroni adjusted value over the family of all "
+                      f"{family_size(tests)} E2R-vs-baseline tests of this report (every robot, object, baseline "
+                      "and metric); bold: adjusted p < 0.05, which holds the family-wise error rate at 5 %. "
+                      "`min. p` = 2 / C(n1 + n2, n1) is the smallest raw p these seed counts allow, reached when "
+                      "every E2R run is above every baseline run or below it.", "",
                       "| object | baseline | repertoire size | AC | GC | runs (E2R / baseline) | min. p |",
                       "|---|---|---|---|---|---|---|"]
             for t in rows:
@@ -933,6 +954,8 @@ def write_report(out: Path | str, campaign: Campaign | None = None, *,
         "settings": {"ac_cell_m": metrics.AC_CELL, "gc_voxel_m": metrics.GC_VOXEL, "fig1_paths": N_PATHS,
                      "surface_samples": SURFACE_SAMPLES, "curve_checkpoints": data.grid},
         "cells": cells, "tests": tests, "runs": runs_json, "notes": notes,
+        "multiple_comparisons": {"method": "holm-bonferroni", "m": family_size(tests),
+                                 "family": "every E2R-vs-baseline Mann-Whitney test of this report"},
         "figures": sorted(p.name for p in (figs or {}).values()),
     }))
     _write_csv(out / "runs.csv", data.runs)
