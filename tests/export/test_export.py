@@ -103,6 +103,36 @@ def test_scores_of_e2r_robustness_are_read(claw_run, tmp_path):
     assert doc["robustness_osdr"] == 0.25
 
 
+@pytest.mark.parametrize("content", [b"", b"not an npz\n", b"PK\x03\x04truncated"])
+@pytest.mark.parametrize("with_json", [False, True])
+def test_corrupt_robustness_file_is_one_line_not_no_scores(claw_run, tmp_path, content, with_json):
+    """A robustness.npz that is there but unreadable (empty, not an npz, a truncated zip), alone
+    (the bare-npz layout) or beside its robustness.json: one E2RError line naming the file or run
+    and the fix, from the reader and from export; not the "no scores" of a run without a file."""
+    import shutil
+
+    from e2r.errors import E2RError
+    from e2r.export.robustness import robustness_scores
+
+    run = tmp_path / "run"
+    shutil.copytree(claw_run, run)
+    (run / "robustness.npz").write_bytes(content)
+    if with_json:
+        from e2r.analysis.robustness import FORMAT
+
+        (run / "robustness.json").write_text(json.dumps({"format": FORMAT, "trials": {"osdr": 4}, "seed": 0}))
+    for call in (lambda: robustness_scores(run, 3), lambda: export(run, "csv", tmp_path / "c", indices=[0])):
+        with pytest.raises(E2RError) as err:
+            call()
+        msg = str(err.value)
+        assert "\n" not in msg and str(run) in msg and f"e2r robustness {run} --force" in msg
+    assert not (tmp_path / "c" / "grasps.csv").exists()
+    (run / "robustness.npz").unlink()
+    if with_json:
+        (run / "robustness.json").unlink()
+    assert robustness_scores(run, 3) == {}  # no file: no scores, no error
+
+
 def test_hdf5_robomimic_layout(claw_run, tmp_path):
     h5py = pytest.importorskip("h5py")
     out = tmp_path / "demo.hdf5"

@@ -6,14 +6,19 @@ repertoire row, NaN where a grasp was not scored) or ``{}`` when the run has non
 ``e2r robustness``): every criterion's ``score(criterion, n)``. Without that module, or for a file
 in another layout, it falls back to ``DIR/robustness.npz`` read without pickle: ``<c>_score``
 arrays (or bare ``<c>`` arrays) placed on repertoire rows by ``grasp_index`` when present.
+A file that is there but cannot be read (truncated, not an npz, pickled) is an :class:`E2RError`
+naming it and the fix (``e2r robustness DIR --force``), never read as "no scores".
 Nothing here simulates.
 """
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from e2r.errors import E2RError
 
 ROBUSTNESS_FILE = "robustness.npz"
 _NOT_SCORES = ("_trials", "_k", "_n", "_lo", "_hi", "_weighted")
@@ -46,8 +51,10 @@ def robustness_scores(run_dir: str | Path, n: int) -> dict[str, np.ndarray]:
     try:
         with np.load(f, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError):
-        return {}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        why = " ".join(f"{type(exc).__name__}: {exc}".split())
+        raise E2RError(f"{f} is not a readable robustness file ({why}); recompute it with "
+                       f"e2r robustness {d} --force") from None
     rows = arrays.pop("grasp_index", None)
     m = n if rows is None else len(rows)
     out: dict[str, np.ndarray] = {}

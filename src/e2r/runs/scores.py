@@ -6,6 +6,7 @@ attach its scores without importing the code that computes them."""
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,8 +65,10 @@ def load_robustness(run_dir: str | Path) -> Robustness | None:
             arrays = {k: z[k] for k in z.files}
     except FileNotFoundError as exc:
         raise E2RError(f"{run_dir}: {exc.filename} is missing; rerun e2r robustness {run_dir} --force") from None
-    except (ValueError, OSError, json.JSONDecodeError) as exc:
-        raise E2RError(f"{run_dir}: the robustness file is corrupt ({exc}); rerun e2r robustness with --force") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # JSONDecodeError is a ValueError
+        why = " ".join(f"{type(exc).__name__}: {exc}".split())
+        raise E2RError(f"{run_dir}: the robustness file is corrupt ({why}); "
+                       f"rerun e2r robustness {run_dir} --force") from None
     if meta.get("format") != FORMAT:
         raise E2RError(f"{json_path} has format {meta.get('format')!r}, expected {FORMAT!r}; rerun with --force")
     return Robustness(arrays, meta)
