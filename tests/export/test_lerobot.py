@@ -83,3 +83,44 @@ def test_lerobot_without_pyarrow_is_one_line(claw_run, tmp_path, monkeypatch):
     with pytest.raises(E2RError, match=r"needs pyarrow \(or the lerobot library\): pip install 'e2r\[lerobot\]'"):
         export(claw_run, "lerobot", tmp_path / "x")
     assert not (tmp_path / "x").exists()
+
+
+def fake_lerobot(root, body: str) -> None:
+    """A ``lerobot`` package whose import runs ``body``."""
+    (root / "lerobot").mkdir()
+    (root / "lerobot" / "__init__.py").write_text(body)
+
+
+def test_writer_falls_back_only_on_import_error(tmp_path, monkeypatch, caplog):
+    """lerobot absent, or present but missing one of its own dependencies (an ImportError): the
+    pyarrow writer, with one warning line naming it. Any other error while importing lerobot
+    propagates instead of switching writers silently."""
+    import logging
+    import sys
+
+    pytest.importorskip("pyarrow")
+    from e2r.export.lerobot import LeRobotApiWriter, ParquetWriter, writer_class
+
+    monkeypatch.delenv("E2R_LEROBOT_WRITER", raising=False)
+    monkeypatch.setitem(sys.modules, "lerobot", None)  # not installed
+    with caplog.at_level(logging.WARNING, logger="e2r.export.lerobot"):
+        assert writer_class() is ParquetWriter
+    (rec,) = caplog.records
+    assert rec.levelno == logging.WARNING and "\n" not in rec.getMessage()
+    assert "lerobot is not importable" in rec.getMessage() and "pyarrow writer (ParquetWriter)" in rec.getMessage()
+    monkeypatch.delitem(sys.modules, "lerobot")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    fake_lerobot(tmp_path, "import torchvision_not_installed_e2r_test\n")  # a broken install
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="e2r.export.lerobot"):
+        assert writer_class() is ParquetWriter
+    assert len(caplog.records) == 1 and "torchvision_not_installed_e2r_test" in caplog.records[0].getMessage()
+    for mod in [m for m in sys.modules if m == "lerobot" or m.startswith("lerobot.")]:
+        monkeypatch.delitem(sys.modules, mod)
+    (tmp_path / "lerobot" / "__init__.py").write_text("raise RuntimeError('CUDA driver mismatch')\n")
+    with pytest.raises(RuntimeError, match="CUDA driver mismatch"):
+        writer_class()
+    monkeypatch.setenv("E2R_LEROBOT_WRITER", "pyarrow")  # chosen: no import tried, no warning
+    caplog.clear()
+    assert writer_class() is ParquetWriter and not caplog.records
+    assert LeRobotApiWriter is not ParquetWriter

@@ -15,13 +15,16 @@ Two writers produce the same dataset:
   (``meta/info.json``, ``meta/episodes.jsonl``, ``meta/tasks.jsonl``, ``meta/episodes_stats.jsonl``,
   ``data/chunk-000/episode_000000.parquet`` with the Hugging Face ``datasets`` feature metadata),
   because ``lerobot`` does not install CPU-only here (see the README). ``E2R_LEROBOT_WRITER=pyarrow``
-  forces it.
+  forces it. Only an ImportError of ``lerobot`` (not installed, or installed without one of its own
+  dependencies) switches to it, with one warning line; any other error raised while importing
+  ``lerobot`` propagates.
 """
 
 from __future__ import annotations
 
 import io
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -29,6 +32,8 @@ import numpy as np
 
 from e2r.errors import E2RError
 from e2r.export.trajectory import CONTACT_FLAGS, GraspRecording
+
+log = logging.getLogger(__name__)
 
 CODEBASE_VERSION = "v2.1"
 CHUNK_SIZE = 1000
@@ -44,12 +49,15 @@ DEFAULT_FEATURES = {
 
 
 def writer_class():
-    """The library's writer when ``lerobot`` imports, else the pyarrow one; one-line error without either."""
+    """The library's writer when ``lerobot`` imports, else the pyarrow one (after an ImportError
+    only, with a warning naming it; other import errors propagate); one-line error without either."""
     if os.environ.get("E2R_LEROBOT_WRITER") != "pyarrow":
         try:
             from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: F401
-        except Exception:  # noqa: BLE001 - not installed, or installed but broken (e.g. torchvision)
-            pass
+        except ImportError as exc:  # not installed, or installed without one of its dependencies
+            why = " ".join(str(exc).split())
+            log.warning("lerobot is not importable (%s): the LeRobot dataset is written by e2r's pyarrow writer "
+                        "(ParquetWriter) instead; E2R_LEROBOT_WRITER=pyarrow chooses it without this warning", why)
         else:
             return LeRobotApiWriter
     try:
