@@ -277,3 +277,31 @@ def test_regeneration_follows_a_replaced_success_archive():
             algo.successes.add(g, out, np.arange(n), 1)
         new, ref = (a.regeneration_indices() for a in algos)
         assert np.array_equal(new, ref)
+
+
+@pytest.mark.parametrize("reference", [False, True])
+def test_regeneration_without_eligible_successes_warns_and_takes_the_first_rows(reference, caplog):
+    """Successes with no eligible b2..b5 (inconsistent outcomes) cannot be ranked: the population
+    is the first min(n_s, 2 n_R) = 2 * (5 // 2) = 4 of the 5 successes, said in one warning line;
+    a regeneration that can rank them says nothing."""
+    import logging
+
+    algo = E2R(DIM, seed=0, mu=20, lambda_=8)
+    algo.reference_knn = reference
+    g, out = success_outcomes(5, np.random.default_rng(1), grid=False)
+    for name in ("b2", "b3", "b4", "b5"):
+        getattr(out, name)[:] = np.nan
+    algo.successes.add(g, out, np.arange(5), 0)
+    with caplog.at_level(logging.WARNING, logger="e2r.algorithms.e2r"):
+        assert algo.regeneration_indices().tolist() == [0, 1, 2, 3]
+    (rec,) = caplog.records
+    msg = rec.getMessage()
+    assert rec.levelno == logging.WARNING and "\n" not in msg
+    assert "none of the 5 successes has eligible approach" in msg and "the first 4 successes" in msg
+    caplog.clear()
+    ok = E2R(DIM, seed=0, mu=20, lambda_=8)
+    ok.reference_knn = reference
+    ok.successes.add(*success_outcomes(5, np.random.default_rng(1), grid=False), np.arange(5), 0)
+    with caplog.at_level(logging.WARNING, logger="e2r.algorithms.e2r"):
+        assert len(ok.regeneration_indices()) == 4
+    assert not caplog.records

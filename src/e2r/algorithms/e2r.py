@@ -193,7 +193,7 @@ class E2R(NoveltyAlgorithm):
             self._sync_success_novelty()
             approach = self._top_exact(APPROACH, n_r, np.zeros(0, np.int64))
             idx = np.concatenate([approach, self._top_exact(PREHENSION, n_r, approach)])
-            return idx if len(idx) else np.arange(min(n_s, 2 * n_r))
+            return idx if len(idx) else self._no_eligible_success(n_s, n_r)
         desc = self.descriptors(self._successes.descriptor_outcomes)
         names = APPROACH + PREHENSION
         nov = multi_novelty({n: desc[n] for n in names}, {n: desc[n] for n in names}, self.k, True, self.knn_backend)
@@ -201,9 +201,17 @@ class E2R(NoveltyAlgorithm):
         prehension = nov["b2"] + nov["b3"]
         prehension[approach] = np.nan
         idx = np.concatenate([approach, most_novel(prehension, n_r)])
-        if len(idx) == 0:  # no success has eligible approach/prehension descriptors (inconsistent outcomes)
-            idx = np.arange(min(n_s, 2 * n_r))
-        return idx
+        return idx if len(idx) else self._no_eligible_success(n_s, n_r)
+
+    def _no_eligible_success(self, n_s: int, n_r: int) -> np.ndarray:
+        """The fallback population when no success has eligible approach nor prehension
+        descriptors (inconsistent outcomes, or an eligibility convention that masks them): the
+        first ``min(n_s, 2 n_R)`` successes, said in one warning line."""
+        n = min(n_s, 2 * n_r)
+        logger.warning("E2R regeneration: none of the %d successes has eligible approach (b4 + b5) or prehension "
+                       "(b2 + b3) descriptors, so novelty cannot rank them; the population is the first %d "
+                       "successes instead (check the outcomes' descriptors and the eligibility convention)", n_s, n)
+        return np.arange(n)
 
     def _sync_success_novelty(self) -> None:
         """Bring the kept success-archive novelty up to the archive (new rows only)."""
