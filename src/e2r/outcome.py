@@ -19,9 +19,10 @@ b5   end-effector orientation at T/2         (n, 4)  touched             touched
 
 Sources of the two conventions (:data:`ELIGIBILITY_CONVENTIONS`):
 
-* ``"qd_grasp"`` (default), the authors' E2R code: Johann-Huber/qd_grasp,
-  ``algorithms/evaluate.py``, ``evaluate_grasp_ind`` and ``build_behavior_vector`` with
-  ``bd_flg='all_bd'``: the end-effector position at mid-episode is kept on every valid rollout, the
+* ``"qd_grasp"`` (default), the authors' qd_grasp code (their later framework: NS, NSMBS,
+  evaluation and robustness; it holds no E2R code, the paper is E2R's specification):
+  Johann-Huber/qd_grasp, ``algorithms/evaluate.py``, ``evaluate_grasp_ind`` and
+  ``build_behavior_vector`` with ``bd_flg='all_bd'``: the end-effector position at mid-episode is kept on every valid rollout, the
   position at first touch whenever the object was touched, the orientation at first touch only for
   successes (it is reset to None otherwise), and the mid-episode orientation only when the object
   was touched. Its ``'nsmbs'`` descriptor set is the same without b4 (our NSMBS uses b1, b2, b3, b5).
@@ -45,7 +46,7 @@ DESCRIPTORS: dict[str, int] = {"b1": 3, "b2": 3, "b3": 4, "b4": 3, "b5": 4}
 """Descriptor name -> dimension."""
 
 ELIGIBILITY_CONVENTIONS: dict[str, dict[str, str]] = {
-    # authors' E2R code (Johann-Huber/qd_grasp, algorithms/evaluate.py, bd_flg='all_bd')
+    # the authors' qd_grasp code (Johann-Huber/qd_grasp, algorithms/evaluate.py, bd_flg='all_bd'; no E2R there)
     "qd_grasp": {"b1": "valid", "b2": "touched", "b3": "success", "b4": "valid", "b5": "touched"},
     # Morel et al.'s NSMBS code (grab-babling, applynoveltygrasping.py)
     "morel": {"b1": "valid", "b2": "success", "b3": "success", "b4": "touched", "b5": "touched"},

@@ -311,7 +311,7 @@ def test_ns_descriptor_concatenates_with_zeros():
     bd = NS(DIM, seed=0).descriptors(out)["ns"]
     assert bd.shape == (3, 17)  # 3 + 3 + 4 + 3 + 4
     np.testing.assert_array_equal(bd[0], np.concatenate([out.b1[0], out.b2[0], out.b3[0], out.b4[0], out.b5[0]]))
-    # untouched: b1 and b4 (authors' E2R code), the rest 0
+    # untouched: b1 and b4 (authors' qd_grasp code), the rest 0
     np.testing.assert_array_equal(bd[1], np.concatenate([out.b1[1], np.zeros(7), out.b4[1], np.zeros(4)]))
     assert np.isnan(bd[2]).all()
     bd_morel = NS(DIM, seed=0, eligibility="morel").descriptors(out)["ns"]  # Morel's: b1 only

@@ -70,7 +70,7 @@ def test_never_touching_genome_leaves_object_unmoved(claw_task, claw_genomes):
     assert out.valid[0] and not out.touched[0] and not out.success[0]
     assert out.t_touch[0] == -1
     np.testing.assert_allclose(out.b1[0], claw_task.world.info.rest_position, atol=1e-3)
-    # eligibility of the authors' E2R code (default): b1 and b4 only
+    # eligibility of the authors' qd_grasp code (default): b1 and b4 only
     assert [n for n, m in out.eligible.items() if m[0]] == ["b1", "b4"]
     assert not np.isnan(out.b4[0]).any()
     for name in ("b2", "b3", "b5"):
@@ -86,7 +86,7 @@ def test_pushing_genome_touches_without_success(claw_task, claw_genomes):
     assert out.valid[0] and out.touched[0] and not out.success[0]
     assert out.t_touch[0] == claw_genomes["push_t_touch"][0]
     assert np.linalg.norm(out.b1[0] - np.array(claw_task.world.info.rest_position)) > 0.01
-    # default (authors' E2R code): b1, b2, b4, b5; b3 (orientation at touch) only for successes
+    # default (authors' qd_grasp code): b1, b2, b4, b5; b3 (orientation at touch) only for successes
     assert [n for n, m in out.eligible.items() if m[0]] == ["b1", "b2", "b4", "b5"]
     assert np.isnan(out.b3[0]).all()
     for name in ("b1", "b2", "b4", "b5"):

@@ -60,7 +60,7 @@ def test_run_writes_documented_outputs(tmp_path):
     assert set(lines[-1]["eligible"]) == {"b1", "b2", "b3", "b4", "b5"}
     conf = json.loads((d / "config.json").read_text())
     assert conf["run"]["params"]["mu"] == 12 and conf["run"]["params"]["k"] == 15  # resolved defaults
-    assert conf["run"]["params"]["eligibility"] == "qd_grasp"  # the authors' E2R code's convention
+    assert conf["run"]["params"]["eligibility"] == "qd_grasp"  # the authors' qd_grasp code's convention
 
 
 @pytest.mark.parametrize("algo", ["random", "ns", "nsmbs", "e2r"])

@@ -341,7 +341,7 @@ class NoveltyAlgorithm(Algorithm):
 
     Args (besides :class:`Algorithm`'s): ``k`` nearest neighbours; ``n_a`` archive additions per
     generation; ``knn_backend`` "auto" | "kdtree" | "brute" (see :func:`e2r.core.novelty.novelty`);
-    ``eligibility`` "qd_grasp" (default, the authors' E2R code) | "morel" (Morel et al.'s NSMBS
+    ``eligibility`` "qd_grasp" (default, the authors' qd_grasp code) | "morel" (Morel et al.'s NSMBS
     code): when each descriptor is defined (see :mod:`e2r.outcome`).
     Invalid rollouts have no eligible descriptor: they are neither scored, archived, nor selected
     (except by the refill fallback of :func:`e2r.core.selection.refill`).

@@ -91,8 +91,8 @@ class E2R(NoveltyAlgorithm):
        way-points 2, 3 and the closure gene), otherwise (``p_r = 1 - p_e``) the refine mutation
        (``sigma_small`` on way-point 1, ``sigma_refine`` elsewhere).
     4. Successes go to ``a_s``; novelty (b1..b5, eligible rows only; ``eligibility`` names the
-       convention, by default the authors' E2R code's, see :mod:`e2r.outcome`) of population + offspring
-       against population + offspring + archive; ``n_a`` random offspring archived; multiBCSel over
+       convention, by default that of the authors' qd_grasp code, see :mod:`e2r.outcome`) of
+       population + offspring against population + offspring + archive; ``n_a`` random offspring archived; multiBCSel over
        b1..b5 picks ``mu`` survivors.
 
     Genome layout: [0:n_arm] way-point 1, [n_arm:2 n_arm] way-point 2, [2 n_arm:3 n_arm]
