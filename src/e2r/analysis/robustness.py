@@ -322,10 +322,11 @@ def parse_criteria(text: str | list[str] | None) -> list[str]:
 
 
 def _physics_version(task) -> dict:
+    from e2r.physics.base import SUCCESS_RULE
     from e2r.physics.task import backend_version, physics_revision
 
     return {"backend": task.backend, "version": backend_version(task.backend), "sim": task.sim.to_dict(),
-            "physics_revision": physics_revision(task.backend)}
+            "physics_revision": physics_revision(task.backend), "success_rule": SUCCESS_RULE}
 
 
 def _changed(then, now) -> str:

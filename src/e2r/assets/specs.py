@@ -93,6 +93,10 @@ class SuccessCriteria:
     """m: the object's centre must be at least this far above its resting height."""
     hold_s: float = 1.0
     """s: the arm is frozen and the gripper kept closed this long after T, then success is re-checked."""
+    hand_links: tuple[int, ...] = ()
+    """Link ids added to the hand: the links a held object may touch. The hand is always the child
+    link of the last arm joint and its descendants (:func:`e2r.physics.base.hand_links`); list
+    here a link that moves with the end effector but hangs elsewhere in the model's tree."""
 
 
 @dataclass(frozen=True)

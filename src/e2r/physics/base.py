@@ -25,6 +25,12 @@ from e2r.assets.specs import ObjectSpec, RobotSpec, SimConfig
 
 SELF_COLLISION_DEPTH = 1e-3
 """m: robot link pairs penetrating deeper than this count as a self-collision."""
+SUCCESS_RULE = 2
+"""Revision of the success rule, recorded beside the physics revision in config.json and
+summary.json and never mixed on resume or in a campaign. 1 (up to issue 26): the object touches a
+touch link, neither table nor floor, and is 2 cm up, at T and after the hold. 2: also, every robot
+link it touches is a hand link (:func:`hand_links`), so that an object resting on the pedestal or
+an arm link while a finger touches it is not a grasp. A run directory without the field: 1."""
 SETTLE_MAX_SLIDE = 0.02
 """m: an object whose centre moves farther than this horizontally while settling is refused."""
 SETTLE_MAX_TURN_DEG = 20.0
@@ -41,6 +47,22 @@ class SceneInfo:
     """m: distance between the spawn pose and the settled pose of the object's centre."""
     settle_speed: float
     table_top_z: float
+
+
+def hand_links(parents: dict[int, int], last_arm_joint: int, extra: tuple[int, ...] = ()) -> frozenset[int]:
+    """The links that move with the end effector: the child link of the last arm joint (PyBullet
+    numbers a link as its parent joint, so it is link ``last_arm_joint``), every descendant of it
+    (``parents``: link -> parent link, -1 the base), and the pack's ``success.hand_links``
+    (``extra``). Only these may touch a held object (:meth:`PhysicsWorld.held`)."""
+    hand = {int(last_arm_joint)} | {int(j) for j in extra}
+    grew = True
+    while grew:
+        grew = False
+        for child, parent in parents.items():
+            if parent in hand and child not in hand:
+                hand.add(int(child))
+                grew = True
+    return frozenset(hand)
 
 
 def monitored_pairs(parents: dict[int, int], n_links: int, ignore: set[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -66,6 +88,8 @@ class PhysicsWorld(ABC):
 
     backend: str = ""
     """Backend name, as for ``--sim``."""
+    hand: frozenset[int] = frozenset()
+    """The hand links (:func:`hand_links`), set by the backend when it builds the robot."""
 
     def __init__(self, robot: RobotSpec, obj: ObjectSpec, sim: SimConfig | None = None) -> None:
         self.robot_spec = robot = robot.for_object(obj.name)
@@ -130,6 +154,10 @@ class PhysicsWorld(ABC):
         """Backend: a world point (3,) in the object's model frame (m)."""
 
     @abstractmethod
+    def object_robot_links(self) -> frozenset[int]:
+        """Backend: the robot links (PyBullet link indices, -1 the base) in contact with the object now."""
+
+    @abstractmethod
     def object_supported(self) -> bool:
         """Backend: the object touches the table or the floor."""
 
@@ -178,6 +206,17 @@ class PhysicsWorld(ABC):
     def contact_flags(self) -> tuple[bool, bool, bool, bool]:
         """Backend: (a touch link touches the object, any robot link touches the object, the robot
         touches the table, the object touches the table) in the current state."""
+
+    # read-outs for the grasp audit (e2r audit); the rollout itself never calls them
+    @abstractmethod
+    def object_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Backend: the robot-object contacts now: robot link (m,) int, penetration depth (m,) m
+        (positive when the surfaces overlap), and the contact force on the object (m, 3) N, world
+        frame (normal and friction)."""
+
+    @abstractmethod
+    def object_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Backend: the object's linear (3,) m/s and angular (3,) rad/s velocity, world frame."""
 
     def version(self) -> str:
         """Backend name and version, e.g. ``"pybullet 3.2.7"``."""
@@ -231,13 +270,20 @@ class PhysicsWorld(ABC):
         """Gripper joint targets (n_gripper,) at closure fraction ``frac`` in [0, 1] of this rollout's primitive."""
         return self._g_open + frac * (self._g_target_closed - self._g_open)
 
-    def _grasped(self) -> bool:
-        """Object held: touches a touch link, touches neither table nor floor, lifted enough."""
-        if self.object_supported():
+    def lifted(self) -> bool:
+        """The object's centre is at least the pack's ``success.lift_height`` above its resting height."""
+        return self.object_position()[2] - self._rest_z >= self.robot_spec.success.lift_height
+
+    def held(self) -> bool:
+        """The object is held by the hand (success rule revision 2, :data:`SUCCESS_RULE`): it touches
+        neither table nor floor, it is lifted (:meth:`lifted`), every robot link it touches is a
+        hand link (:func:`hand_links`: not the base, the pedestal or an arm link), and one of them is
+        a touch link."""
+        if self.object_supported() or not self.lifted():
             return False
-        if self.object_position()[2] - self._rest_z < self.robot_spec.success.lift_height:
-            return False
-        return self.touch_point() is not None
+        links = self.object_robot_links()
+        return bool(links) and links <= self.hand and not links.isdisjoint(self.robot_spec.touch_links)
+
 
     def evaluate(self, genomes: np.ndarray, perturbations: list[Perturbation | None] | None = None) -> Outcomes:
         """Roll out a (n, d) batch of genomes; see :class:`e2r.outcome.Outcomes`.
@@ -348,7 +394,7 @@ class PhysicsWorld(ABC):
         pos = self.object_position()
         out.b1[i] = pos
         out.lift[i] = pos[2] - self._rest_z
-        success = held = t_touch >= 0 and resting_at_close and self._grasped()
+        success = held = t_touch >= 0 and resting_at_close and self.held()
         if success:  # hold 1 s with the arm frozen where it is and the gripper closed
             here = self.arm_positions()
             set_arm(here)
@@ -363,7 +409,7 @@ class PhysicsWorld(ABC):
                         on_step(T + j // k)
                 if self._hold_steps % k:
                     on_step(T + self._hold_steps // k)
-            success = self._grasped()
+            success = self.held()
         out.success[i] = success
         out.b3[i] = canonical_quaternion(out.b3[i])
         out.b5[i] = canonical_quaternion(out.b5[i])
@@ -392,13 +438,13 @@ class PhysicsWorld(ABC):
             self.step(k)
         self.set_arm_targets(here)
         self.step(int(round(0.25 / self.sim.time_step)))  # back to where it was
-        if not self._grasped():
+        if not self.held():
             return False
         weight = self.object_dynamics()[0] * float(np.linalg.norm(self.sim.gravity))
         n_pull = int(round(pull_s / self.sim.time_step))
         for d in np.asarray(directions, np.float64).reshape(-1, 3):
             self.step_with_object_force((pull * weight * d).tolist(), n_pull)
-            if not self._grasped():
+            if not self.held():
                 return False
         return True
 
@@ -409,9 +455,7 @@ class PhysicsWorld(ABC):
         self.set_arm_targets(self.arm_positions())
         self.set_gripper_targets(self.gripper_targets(0.0))
         self.step(int(round(wait_s / self.sim.time_step)))
-        if self.object_supported():
-            return False
-        return self.object_position()[2] - self._rest_z >= self.robot_spec.success.lift_height
+        return not self.object_supported() and self.lifted()
 
     def __enter__(self) -> "PhysicsWorld":
         return self

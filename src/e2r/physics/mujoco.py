@@ -35,7 +35,7 @@ import numpy as np
 
 from e2r.errors import AssetError, E2RError
 from e2r.physics.perturb import Perturbation
-from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, monitored_pairs
+from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, hand_links, monitored_pairs
 from e2r.assets.specs import ObjectSpec, RobotSpec, SimConfig
 
 try:
@@ -585,6 +585,14 @@ class MuJoCoWorld(PhysicsWorld):
         for name, cl in classes.items():
             code[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = cl
         self._gcode = code
+        # the robot link (PyBullet index) of each robot geom ("r<link>_<k>"), -2 for the others
+        glink = np.full(m.ngeom, -2, np.int64)
+        for name, cl in classes.items():
+            if cl & ROBOT:
+                glink[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = int(name[1:].rsplit("_", 1)[0])
+        self._glink = glink
+        self.hand = hand_links({lk.index: lk.parent for lk in scene.robot if lk.index >= 0}, r.arm_joints[-1],
+                               r.success.hand_links)
         self._obj_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
         self._ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
         qadr = lambda j: int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"j{j}")])  # noqa: E731
@@ -766,6 +774,37 @@ class MuJoCoWorld(PhysicsWorld):
             self._scan_key = -1  # d.contact changed: scan it anew
             f = self._flags()
         return f
+
+    def object_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not self._flags() & _F_ROBOT_OBJ:
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
+        m, d = self.m, self.d
+        rows = np.flatnonzero((self._pc & (ROBOT | OBJECT)) == (ROBOT | OBJECT))
+        links, depth, force = [], [], []
+        f6 = np.zeros(6)
+        for i in rows:
+            g1, g2 = (int(x) for x in d.contact.geom[i])
+            mujoco.mj_contactForce(m, d, int(i), f6)
+            frame = d.contact.frame[i].reshape(3, 3)
+            f = frame.T @ f6[:3]  # world frame: the force of geom1 on geom2
+            obj_second = self._gcode[g2] == OBJECT
+            links.append(int(self._glink[g1 if obj_second else g2]))
+            depth.append(-float(d.contact.dist[i]))
+            force.append(f if obj_second else -f)
+        return np.array(links, np.int64), np.array(depth), np.array(force).reshape(-1, 3)
+
+    def object_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        v = np.zeros(6)
+        mujoco.mj_objectVelocity(self.m, self.d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, v, 0)
+        return v[3:].copy(), v[:3].copy()
+
+    def object_robot_links(self) -> frozenset[int]:
+        if not self._flags() & _F_ROBOT_OBJ:
+            return frozenset()
+        geom = self.d.contact.geom
+        rows = np.flatnonzero((self._pc & (ROBOT | OBJECT)) == (ROBOT | OBJECT))
+        g = geom[rows]
+        return frozenset(int(x) for x in np.where(self._gcode[g[:, 0]] == OBJECT, self._glink[g[:, 1]], self._glink[g[:, 0]]))
 
     def object_supported(self) -> bool:
         return bool(self._support() & (_F_OBJ_TABLE | _F_OBJ_PLANE))

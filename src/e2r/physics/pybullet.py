@@ -15,7 +15,7 @@ from e2r._pybullet import pb
 from e2r.assets.packs import check_model
 from e2r.errors import AssetError, E2RError
 from e2r.physics.perturb import Perturbation
-from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, monitored_pairs
+from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, hand_links, monitored_pairs
 from e2r.assets.specs import ObjectSpec, RobotSpec, SimConfig, resolve_model
 
 log = logging.getLogger(__name__)
@@ -206,6 +206,7 @@ class PyBulletWorld(PhysicsWorld):
         self._arm_vmax = list(r.arm_max_velocity)
         self._grip = list(zip(r.gripper_joints, r.gripper_force))
         self._touch_set = frozenset(r.touch_links)
+        self.hand = hand_links(parent, r.arm_joints[-1], r.success.hand_links)
         self._send_initial_targets()
 
     def _send_initial_targets(self) -> None:
@@ -372,6 +373,24 @@ class PyBulletWorld(PhysicsWorld):
 
     def object_on_table(self) -> bool:
         return bool(pb.getContactPoints(self.obj, self.table, physicsClientId=self.cid))
+
+    def object_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cps = pb.getContactPoints(self.robot, self.obj, physicsClientId=self.cid)
+        link = np.array([cp[3] for cp in cps], np.int64)
+        depth = np.array([-cp[8] for cp in cps], np.float64)
+        # the normal on B (the object) points towards A (the robot), so A pushes B along -normal;
+        # the friction forces act on B along their directions as reported (checked: the forces of
+        # a still, held object sum to its weight, tests/physics/test_success_rule.py)
+        f = np.array([-cp[9] * np.array(cp[7]) + cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13])
+                      for cp in cps], np.float64).reshape(-1, 3)
+        return link, depth, f
+
+    def object_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        lin, ang = pb.getBaseVelocity(self.obj, physicsClientId=self.cid)
+        return np.array(lin, np.float64), np.array(ang, np.float64)
+
+    def object_robot_links(self) -> frozenset[int]:
+        return frozenset(cp[3] for cp in pb.getContactPoints(self.robot, self.obj, physicsClientId=self.cid))
 
     def object_supported(self) -> bool:
         c, obj = self.cid, self.obj

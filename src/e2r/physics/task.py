@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from e2r.physics.base import SUCCESS_RULE
 from e2r.physics.controller import controller_for
 from e2r.errors import E2RError
 from e2r.outcome import Outcomes
@@ -69,6 +70,7 @@ class GraspTask:
             "backend": self.backend,
             "backend_version": backend_version(self.backend),
             "physics_revision": physics_revision(self.backend),
+            "success_rule": SUCCESS_RULE,
             "robot": self.robot.to_dict(),
             "object": self.object.to_dict(),
             "sim": self.sim.to_dict(),

@@ -572,6 +572,7 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             "backend": task.backend,
             "backend_version": described["backend_version"],
             "physics_revision": described["physics_revision"],
+            "success_rule": described["success_rule"],
             "versions": _versions(),
         }
         write_json(out / "summary.json", summary)

@@ -67,9 +67,9 @@ def recorded_task(run_dir: str | Path) -> dict:
 def check_same_system(run_dir: str | Path, then: dict, now: dict, fix: str) -> None:
     """E2RError unless the task described by ``then`` (recorded in ``run_dir``) and ``now`` (a
     ``GraspTask.describe()``) simulate the same system: the same backend, backend version, e2r
-    physics revision and assets digest. ``fix``: the way out named last in the message (e.g.
+    physics revision, success rule and assets digest. ``fix``: the way out named last in the message (e.g.
     ``"start a new run in another DIR"``). A run recorded before a field existed: a missing physics
-    revision is revision 1; a missing version or digest is not checked."""
+    revision or success rule is revision 1; a missing version or digest is not checked."""
     if not then:
         return
     d = Path(run_dir)
@@ -86,6 +86,11 @@ def check_same_system(run_dir: str | Path, then: dict, now: dict, fix: str) -> N
         raise E2RError(f"{d} was run at e2r physics revision {r_then} of {b_now} and this e2r simulates revision "
                        f"{r_now} (a deliberate change of the simulated system): results would mix two simulated "
                        f"systems; {fix}, or continue it with the e2r release that made it")
+    s_then, s_now = then.get("success_rule", 1), now["success_rule"]
+    if s_then != s_now:
+        raise E2RError(f"{d} was judged by e2r success rule {s_then} and this e2r judges by rule {s_now} (what counts "
+                       f"as a grasp changed): results would mix two definitions of success; {fix}, or continue it "
+                       "with the e2r release that made it")
     g_then, g_now = then.get("assets_digest"), now["assets_digest"]
     if g_then is not None and g_then != g_now:
         robot = now.get("robot", {}).get("name", "the robot")
