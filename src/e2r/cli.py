@@ -367,6 +367,20 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_audit(args: argparse.Namespace) -> int:
+    from e2r.analysis.audit import audit
+
+    _set_assets(args)
+    try:
+        doc = audit(args.dir, sample=args.sample, seed=args.seed, sim=args.sim, force=args.force,
+                    progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"e2r: interrupted; nothing was written to {args.dir}", file=sys.stderr)
+        return 130
+    print(json.dumps({"out": str(Path(args.dir) / "audit.json"), **doc["totals"]}))
+    return 0
+
+
 def _cmd_select(args: argparse.Namespace) -> int:
     from e2r.analysis.robustness import select
 
@@ -552,6 +566,23 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--no-progress", action="store_true", help="no progress line")
     _executor_args(rb)
     rb.set_defaults(func=_cmd_robustness)
+    au = sub.add_parser("audit", help="is each success a grasp? what carries it, penetration, spin, a frozen hold, "
+                                      "a wrist shake, the gripper opened, the other backend",
+                        description="Re-runs the successes of a run directory and examines each with the simulator's "
+                                    "read-outs: the links that carry the object and their share of its weight, "
+                                    "penetration, contact flicker and the object's spin in the closed hand, 3 s more "
+                                    "frozen, a wrist shake at the robot's speed limits, the gripper opened (squeeze or "
+                                    "hook/support), and the outcome on the other backend with the reason when it "
+                                    "fails. Writes DIR/audit.json and DIR/audit.csv.")
+    au.add_argument("dir", metavar="DIR", help="run directory (e2r run --out)")
+    au.add_argument("--sample", type=int, default=None, metavar="N", help="audit N successes drawn at random (seeded)")
+    au.add_argument("--seed", type=int, default=0, help="seed of the sample (default 0)")
+    au.add_argument("--sim", default=None, metavar="BACKEND",
+                    help="backend of the transfer column (default: the other one; 'none' to skip it)")
+    au.add_argument("--force", action="store_true", help="replace an audit already in DIR")
+    au.add_argument("--assets", default=None, help=assets_help)
+    au.add_argument("--no-progress", action="store_true", help="no progress line")
+    au.set_defaults(func=_cmd_audit)
     se = sub.add_parser("select", help="the K most diverse grasps among the robust ones, as a run directory",
                         description="Farthest-point sampling on the approach and prehension descriptors (b2..b5 and "
                                     "the contact point) among the grasps scoring >= --min-robustness on --criterion; "

@@ -290,10 +290,40 @@ def evaluate_run(d: Path | str, geom: Geometry | Callable[[], Geometry], budget:
     }
     rob, scores = _run_robustness(rep, keep)
     record.update(rob)
+    record["audit"] = _run_audit(d)
     grid = checkpoint_grid(budget) if grid is None else np.asarray(grid, np.int64)
     extra = {"curve": _curves(sub, grid, geom), "paths": _sample_paths(sub, rng or np.random.default_rng(0)),
              "robustness": scores}
     return record, extra
+
+
+def _run_audit(d: Path) -> dict | None:
+    """The totals of the run's ``e2r audit`` (``audit.json``), with its other backend; None without
+    one (a corrupt file is a warning: the rest of the report stands)."""
+    from e2r.analysis.audit import load_audit
+
+    try:
+        doc = load_audit(d)
+    except E2RError as exc:
+        log.warning("%s", exc)
+        return None
+    return None if doc is None else {**doc["totals"], "other_backend": doc.get("other_backend")}
+
+
+AUDIT_COUNTS = ("audited", "reproduced", "frozen", "shake", "squeeze", "pen_over_5mm", "spin_over_2", "other")
+"""The audit totals a report sums over a cell's runs."""
+
+
+def aggregate_audit(records: list[dict]) -> dict | None:
+    """Sums of :data:`AUDIT_COUNTS` over the audited runs of a cell, with ``n_runs`` and the other
+    backends; None when no run has an audit."""
+    audited = [r["audit"] for r in records if r.get("audit")]
+    if not audited:
+        return None
+    out = {k: sum(int(a.get(k) or 0) for a in audited) for k in AUDIT_COUNTS}
+    out["n_runs"] = len(audited)
+    out["other_backend"] = "/".join(sorted({a["other_backend"] for a in audited if a.get("other_backend")})) or None
+    return out
 
 
 ROBUSTNESS_CRITERIA = ("mdr", "osdr", "jsdr", "fdr")
@@ -370,7 +400,8 @@ def aggregate(records: list[dict]) -> dict:
     """
     ok = [r for r in records if r["status"] == "ok"]
     out: dict[str, Any] = {"n_runs": len(ok), "n_missing": len(records) - len(ok),
-                           "missing_seeds": [r["seed"] for r in records if r["status"] != "ok"]}
+                           "missing_seeds": [r["seed"] for r in records if r["status"] != "ok"],
+                           "audit": aggregate_audit(ok)}
     if not ok:
         out.update({"run_success": None, **{k: None for k in METRIC_KEYS}, "first_success_rollouts": None,
                     "robustness": None})
@@ -881,6 +912,25 @@ def _markdown(out: Path, c: Campaign, data: _Data, cells: list[dict], tests: lis
             lines.append("")
             if figs is not None and f"fig5/{robot}" in figs:
                 lines += [f"![Robustness, {robot}: per-grasp scores by algorithm]({names[f'fig5/{robot}']})", ""]
+        acells = [cell for cell in cells if cell["robot"] == robot and cell.get("audit")]
+        if acells:
+            lines += ["### Grasp audit (e2r audit)", "",
+                      "Each audited success re-run on its run's backend: reproduced (it succeeds again at this e2r's "
+                      "physics and success rule), still held after 3 s more with the arm frozen, still held after a "
+                      "wrist shake at the robot's speed limits, a squeeze (the object falls when the gripper opens), "
+                      "fingers deeper than 5 mm in the object, the object spinning faster than 2 rad/s in the closed "
+                      "hand, and a success on the other backend (same genome). Counts over the audited successes of "
+                      "the audited runs.", "",
+                      "| object | algorithm | runs | audited | reproduced | frozen 3 s | wrist shake | squeeze "
+                      "| penetration > 5 mm | spin > 2 rad/s | other backend |",
+                      "|---|---|---|---|---|---|---|---|---|---|---|"]
+            for cell in acells:
+                a = cell["audit"]
+                other = "n/a" if a["other_backend"] is None else f"{a['other']} ({a['other_backend']})"
+                lines.append(f"| {cell['object']} | {_label(cell['algo'])} | {a['n_runs']} | {a['audited']} | "
+                             f"{a['reproduced']} | {a['frozen']} | {a['shake']} | {a['squeeze']} | {a['pen_over_5mm']} | "
+                             f"{a['spin_over_2']} | {other} |")
+            lines.append("")
         if figs is not None:
             key = f"fig3/{robot}"
             if key in figs:
