@@ -1,4 +1,4 @@
-"""CPU time per 1,000 rollouts on one core, per robot (the README's "how long will it take").
+"""CPU time per 1,000 rollouts on one core, per robot (docs/usage.md, "How long").
 
     python benchmarks/cpu_per_1000.py [--object pb_mug] [--n 60] [--robots kuka_claw baxter_2f kuka_allegro]
 

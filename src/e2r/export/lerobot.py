@@ -14,7 +14,7 @@ Two writers produce the same dataset:
 * otherwise :class:`ParquetWriter` writes the same on-disk layout with pyarrow alone
   (``meta/info.json``, ``meta/episodes.jsonl``, ``meta/tasks.jsonl``, ``meta/episodes_stats.jsonl``,
   ``data/chunk-000/episode_000000.parquet`` with the Hugging Face ``datasets`` feature metadata),
-  because ``lerobot`` does not install CPU-only here (see the README). ``E2R_LEROBOT_WRITER=pyarrow``
+  because ``lerobot`` does not install CPU-only here (see docs/export.md). ``E2R_LEROBOT_WRITER=pyarrow``
   forces it.
 """
 
