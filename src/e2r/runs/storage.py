@@ -4,7 +4,8 @@
   and dicts (an algorithm's ``state_dict()``) in one ``.npz`` file. Arrays are npz entries; the
   rest is JSON stored in the same file, so one ``os.replace`` publishes a checkpoint atomically.
   Loading uses ``allow_pickle=False``: opening a file someone sent you cannot run code.
-* :func:`save_repertoire` / :func:`load_repertoire`: ``repertoire.npz`` + ``repertoire.json``.
+* :func:`~e2r.runs.repertoire.save_repertoire` / :func:`~e2r.runs.repertoire.load_repertoire`:
+  ``repertoire.npz`` + ``repertoire.json``.
 """
 
 from __future__ import annotations
