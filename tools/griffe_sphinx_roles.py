@@ -9,6 +9,9 @@ canonical path, which mkdocs-autorefs turns into a link. A name that resolves no
 reference to itself, so `mkdocs build --strict` fails on it: the site checks every name the
 docstrings cite. Private names (a part starting with `_`) and members without a docstring are not
 in the reference: they are written as code, not links.
+
+Doctest lines (`>>> ...`, with the output lines under them) would read as nested Markdown quotes;
+each run of them becomes a `pycon` code block.
 """
 
 from __future__ import annotations
@@ -72,6 +75,21 @@ def convert(obj: griffe.Object, text: str, root: griffe.Module) -> str:
     return ROLE.sub(sub, text)
 
 
+def fence_doctests(text: str) -> str:
+    """`text` with each run of doctest lines (a `>>>` line and the lines up to a blank one) fenced as `pycon`."""
+    out, block = [], []
+    for line in text.split("\n") + [""]:
+        if line.lstrip().startswith(">>>") or (block and line.strip()):
+            block.append(line)
+            continue
+        if block:
+            indent = block[0][: len(block[0]) - len(block[0].lstrip())]
+            out += [f"{indent}```pycon", *block, f"{indent}```"]
+            block = []
+        out.append(line)
+    return "\n".join(out[:-1])
+
+
 def _walk(obj: griffe.Object):
     yield obj
     for member in obj.members.values():
@@ -85,4 +103,4 @@ class SphinxRoles(griffe.Extension):
     def on_package(self, *, pkg: griffe.Module, **kwargs) -> None:  # noqa: ARG002 (griffe's hook signature)
         for obj in _walk(pkg):
             if obj.docstring is not None:
-                obj.docstring.value = convert(obj, obj.docstring.value, pkg)
+                obj.docstring.value = fence_doctests(convert(obj, obj.docstring.value, pkg))
