@@ -18,6 +18,7 @@ nav:
       - Run directories: outputs.md
       - Campaigns and metrics: campaigns.md
       - Robustness: robustness.md
+      - Grasp audit: audit.md
       - Export and view: export.md
       - Robots, objects, packs: assets.md
       - The method: method.md

@@ -256,3 +256,13 @@ def test_held_but_also_resting_on_the_table_is_no_success(baxter):
         w.robot_spec, w._hold_steps = spec, hold
     assert seen["held_at_T"] and supported and links and links <= w.hand  # in the hand, and on the table
     assert not out.success[0]
+
+
+def test_a_campaign_refuses_a_kept_run_of_another_success_rule(tmp_path):
+    from e2r.runs.campaign import _check_system
+
+    described = make_task("kuka_claw", "pb_mug").describe()
+    described["success_rule"] = 1
+    (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": described}))
+    with pytest.raises(E2RError, match="success rule 1 .* would mix two definitions of success; use another --out"):
+        _check_system(tmp_path, "kuka_claw", "pb_mug", "pybullet", {})
