@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
                 n_roll += len(g)
             lost = []
             for i in np.flatnonzero(rule1 & ~rule2):
-                out, at_T = _run(w, g[i])
+                out, at_T, _ = _run(w, g[i])
                 lost.append({"index": int(idx[i]), "links_at_T": at_T["links"] if at_T else None,
                              "hand": sorted(w.hand), "success_now": bool(out.success[0])})
                 n_roll += 1

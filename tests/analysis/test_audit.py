@@ -34,6 +34,7 @@ def test_reasons_by_hand():
     held = {"supported": False, "lifted": True, "hand_only": True, "touch": True, "held": True}
     assert _reason(_outcome(success=True), held) == "ok"
     assert _reason(_outcome(valid=False, self_collision=True), None) == "self-collision"
+    assert _reason(_outcome(valid=False, self_collision=True), None, [(-1, 5), (0, 6)]) == "self-collision -1-5 0-6"
     assert _reason(_outcome(touched=False), None) == "never touched"
     assert _reason(_outcome(), {**held, "supported": True, "held": False}) == "not lifted"
     assert _reason(_outcome(), {**held, "lifted": False, "held": False}) == "not lifted"
@@ -78,7 +79,7 @@ def test_audit_rows_of_stored_grasps_and_a_miss(audited):
     rows = doc["rows"]
     assert [r["grasp"] for r in rows] == [0, 1, 2, 3]
     for r in rows[:3]:  # the stored MuJoCo grasps: held by the fingers alone, a still squeeze
-        assert r["reproduced"] and r["reason"] == "ok"
+        assert r["reproduced"] and r["reason"] == "ok" and r["lift_mm"] > 20.0
         assert set(map(int, r["links"].split())) <= {7, 8} and r["carried"] == pytest.approx(1.0, abs=0.05)
         assert r["frozen"] and r["kind"] == "squeeze"
         assert 0.0 <= r["pen_p95_mm"] <= r["pen_max_mm"] < 13.0

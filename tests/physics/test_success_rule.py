@@ -266,3 +266,26 @@ def test_a_campaign_refuses_a_kept_run_of_another_success_rule(tmp_path):
     (tmp_path / "config.json").write_text(json.dumps({"run": {}, "task": described}))
     with pytest.raises(E2RError, match="success rule 1 .* would mix two definitions of success; use another --out"):
         _check_system(tmp_path, "kuka_claw", "pb_mug", "pybullet", {})
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_self_collision_links_name_the_pairs_that_stopped_the_rollout(backend):
+    """The stored self-colliding kuka_claw genomes (tests/fixtures/kuka_claw_pb_mug.npz): each
+    rollout that stops as a self-collision names at least one link pair (a < b);
+    a rollout that does not stop names none."""
+    with np.load(FIXTURES / "kuka_claw_pb_mug.npz") as d:
+        colliding, clean = d["self_collision"], d["success"][:1]
+    task = make_task("kuka_claw", "pb_mug", backend=backend)
+    try:
+        w = task.world
+        stopped = 0
+        for g in colliding:
+            out = w.rollout_one(g)
+            if out.self_collision[0]:
+                stopped += 1
+                pairs = w.self_collision_links()
+                assert pairs and all(a < b for a, b in pairs), pairs
+        assert stopped >= 1
+        assert not w.rollout_one(clean[0]).self_collision[0] and w.self_collision_links() == []
+    finally:
+        task.close()

@@ -10,10 +10,12 @@ column         meaning
 grasp          row of ``repertoire.npz``
 reproduced     the re-run succeeds on the run's backend (a run made at another physics revision
                or success rule may not reproduce: ``reason`` says why)
-reason         why the re-run fails (``ok`` when it succeeds): ``self-collision``, ``never
+reason         why the re-run fails (``ok`` when it succeeds): ``self-collision a-b`` (the
+               penetrating link pairs), ``never
                touched``, ``not lifted`` (at T: on the table or floor, or below the lift
                height), ``carried by something else`` (links that are not the hand's touch it,
                e.g. the pedestal), ``dropped during the hold``
+lift_mm        the object's height above its resting height after the hold (mm)
 links          the robot links touching the object after the hold (PyBullet link indices)
 carried        the share of the object's weight the hand carries (vertical contact force / m g)
                after the hold (1.0 for a still, held object)
@@ -23,6 +25,8 @@ pen_max_mm,    the deepest robot-object penetration, its maximum and 95th percen
 pen_p95_mm     samples of the hold and of the 3 s frozen after it (mm)
 flicker        physics steps of the frozen 3 s with no hand-object contact
 spin_max       the object's largest angular speed in the closed hand over the frozen 3 s (rad/s)
+               (the frozen test, the opening and the shake run with nothing asleep: MuJoCo's
+               sleeping would freeze a still object and its contacts)
 frozen         still held after 3 s more, arm frozen and gripper closed
 shake          still held after a wrist shake at the robot's own speed limits (the paper's
                real-robot test: the last three arm joints oscillate 0.2 rad at their velocity
@@ -53,7 +57,7 @@ SHAKE_AMPLITUDE = 0.2
 SHAKE_CYCLES = 2
 OPEN_WAIT_S = 1.0
 """s: how long the object is watched after the gripper opens."""
-COLUMNS = ("grasp", "reproduced", "reason", "links", "carried", "squeeze", "kind", "pen_max_mm", "pen_p95_mm",
+COLUMNS = ("grasp", "reproduced", "reason", "lift_mm", "links", "carried", "squeeze", "kind", "pen_max_mm", "pen_p95_mm",
            "flicker", "spin_max", "frozen", "shake", "other", "other_reason")
 
 
@@ -81,12 +85,13 @@ def _state(world) -> dict:
             "held": world.held()}
 
 
-def _reason(out, at_T: dict | None) -> str:
-    """Why a rollout (1-row Outcomes) is not a success; ``at_T`` the rule's view at T."""
+def _reason(out, at_T: dict | None, pairs: list | None = None) -> str:
+    """Why a rollout (1-row Outcomes) is not a success; ``at_T`` the rule's view at T; ``pairs``
+    the self-colliding link pairs when the rollout stopped on one."""
     if bool(out.success[0]):
         return "ok"
     if bool(out.self_collision[0]) or not bool(out.valid[0]):
-        return "self-collision"
+        return "self-collision" + (" " + " ".join(f"{a}-{b}" for a, b in pairs) if pairs else "")
     if not bool(out.touched[0]):
         return "never touched"
     if at_T is None or at_T["supported"] or not at_T["lifted"]:
@@ -99,7 +104,8 @@ def _reason(out, at_T: dict | None) -> str:
 
 
 def _run(world, genome: np.ndarray, watch: _Watch | None = None):
-    """Roll ``genome`` out; the rule's view at T; the watch sampled during the hold."""
+    """Roll ``genome`` out; returns the 1-row Outcomes, the rule's view at T and the reason it is not
+    a success (``ok`` when it is); the watch is sampled during the hold."""
     T = world.controller.T
     seen: dict = {}
 
@@ -110,7 +116,8 @@ def _run(world, genome: np.ndarray, watch: _Watch | None = None):
             watch.sample(frozen=False)
 
     out = world.rollout_one(genome, on_step=hook)
-    return out, seen.get("T")
+    pairs = world.self_collision_links() if bool(out.self_collision[0]) else None
+    return out, seen.get("T"), _reason(out, seen.get("T"), pairs)
 
 
 def shake_period(robot) -> float:
@@ -125,37 +132,48 @@ def audit_grasp(world, genome: np.ndarray, other=None) -> dict:
     of another backend, or None) for the transfer column."""
     row: dict = {}
     watch = _Watch(world)
-    out, at_T = _run(world, genome, watch)
+    out, _, row["reason"] = _run(world, genome, watch)
     row["reproduced"] = bool(out.success[0])
-    row["reason"] = _reason(out, at_T)
     if row["reproduced"]:
+        row["lift_mm"] = round(1000 * world.lift(), 1)
         links, _, force = world.object_contacts()
         weight = world.object_dynamics()[0] * float(np.linalg.norm(world.sim.gravity))
         row["links"] = " ".join(str(x) for x in sorted(set(links.tolist())))
         hand = np.isin(links, list(world.hand))
         row["carried"] = round(float(force[hand, 2].sum()) / weight, 3)
         row["squeeze"] = round(float(np.linalg.norm(force, axis=1).max(initial=0.0)) / weight, 2)
-        for _ in range(int(round(FROZEN_S / world.sim.time_step))):
-            world.step(1)
-            watch.sample(frozen=True)
-        row["frozen"] = world.held()
-        row["kind"] = "hook/support" if world.release(OPEN_WAIT_S) else "squeeze"
+        with world.awake():  # a backend's sleeping would make a still object read 0 rad/s and no contact change
+            for _ in range(int(round(FROZEN_S / world.sim.time_step))):
+                world.step(1)
+                watch.sample(frozen=True)
+            row["frozen"] = world.held()
+            row["kind"] = "hook/support" if world.release(OPEN_WAIT_S) else "squeeze"
         row["pen_max_mm"] = round(1000 * max(watch.depth, default=0.0), 2)
         row["pen_p95_mm"] = round(1000 * float(np.percentile(watch.depth, 95)) if watch.depth else 0.0, 2)
         row["flicker"] = watch.no_hand
         row["spin_max"] = round(max(watch.spin, default=0.0), 3)
-        out2, _ = _run(world, genome)
-        row["shake"] = bool(out2.success[0]) and world.shake(SHAKE_AMPLITUDE, shake_period(world.robot_spec),
-                                                             SHAKE_CYCLES, 0.0, 0.0, np.zeros((0, 3)))
+        out2, _, _ = _run(world, genome)
+        with world.awake():
+            row["shake"] = bool(out2.success[0]) and world.shake(SHAKE_AMPLITUDE, shake_period(world.robot_spec),
+                                                                 SHAKE_CYCLES, 0.0, 0.0, np.zeros((0, 3)))
     else:
-        row.update(links="", carried=None, squeeze=None, kind="", pen_max_mm=None, pen_p95_mm=None, flicker=None,
+        row.update(lift_mm=None, links="", carried=None, squeeze=None, kind="", pen_max_mm=None, pen_p95_mm=None, flicker=None,
                    spin_max=None, frozen=False, shake=False)
     if other is not None:
-        o, o_T = _run(other, genome)
-        row["other"], row["other_reason"] = bool(o.success[0]), _reason(o, o_T)
+        o, _, reason = _run(other, genome)
+        row["other"], row["other_reason"] = bool(o.success[0]), reason
     else:
         row["other"], row["other_reason"] = None, ""
     return row
+
+
+def _counts(reasons) -> dict[str, int]:
+    """How many of each reason; self-collisions of any link pairs count as one kind."""
+    out: dict[str, int] = {}
+    for r in reasons:
+        key = "self-collision" if r.startswith("self-collision") else r
+        out[key] = out.get(key, 0) + 1
+    return dict(sorted(out.items()))
 
 
 def totals(rows: list[dict]) -> dict:
@@ -165,7 +183,7 @@ def totals(rows: list[dict]) -> dict:
     other = [r for r in rows if r["other"] is not None]
     return {
         "audited": len(rows), "reproduced": len(ok),
-        "reasons": {k: sum(r["reason"] == k for r in rows) for k in sorted({r["reason"] for r in rows})},
+        "reasons": _counts(r["reason"] for r in rows),
         "frozen": sum(bool(r["frozen"]) for r in ok), "shake": sum(bool(r["shake"]) for r in ok),
         "squeeze": sum(r["kind"] == "squeeze" for r in ok), "hook_support": sum(r["kind"] == "hook/support" for r in ok),
         "pen_max_mm_median": med("pen_max_mm"), "pen_p95_mm_median": med("pen_p95_mm"),
@@ -173,7 +191,7 @@ def totals(rows: list[dict]) -> dict:
         "spin_max_median": med("spin_max"), "spin_over_2": sum(r["spin_max"] > 2.0 for r in ok),
         "carried_median": med("carried"),
         "other": (sum(bool(r["other"]) for r in other) if other else None),
-        "other_reasons": {k: sum(r["other_reason"] == k for r in other) for k in sorted({r["other_reason"] for r in other})},
+        "other_reasons": _counts(r["other_reason"] for r in other),
     }
 
 

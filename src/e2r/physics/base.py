@@ -10,6 +10,7 @@ hold, and the eligibility (from :mod:`e2r.outcome`). Pure numpy: no simulator im
 
 from __future__ import annotations
 
+import contextlib
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -218,6 +219,17 @@ class PhysicsWorld(ABC):
     def object_velocity(self) -> tuple[np.ndarray, np.ndarray]:
         """Backend: the object's linear (3,) m/s and angular (3,) rad/s velocity, world frame."""
 
+    @abstractmethod
+    def self_collision_links(self) -> list[tuple[int, int]]:
+        """Backend: the monitored robot link pairs (a, b) penetrating deeper than
+        :data:`SELF_COLLISION_DEPTH` now (what :meth:`self_collision` tests), in the backend's order."""
+
+    def awake(self):
+        """A context in which nothing sleeps (a backend that lets still bodies sleep wakes them and
+        keeps them awake), so that what is read is computed at every step; the rollout itself never
+        enters it. Default: nothing sleeps anyway."""
+        return contextlib.nullcontext()
+
     def version(self) -> str:
         """Backend name and version, e.g. ``"pybullet 3.2.7"``."""
         return self.backend
@@ -269,6 +281,10 @@ class PhysicsWorld(ABC):
     def gripper_targets(self, frac: float) -> np.ndarray:
         """Gripper joint targets (n_gripper,) at closure fraction ``frac`` in [0, 1] of this rollout's primitive."""
         return self._g_open + frac * (self._g_target_closed - self._g_open)
+
+    def lift(self) -> float:
+        """m: the height of the object's centre above its resting height now."""
+        return float(self.object_position()[2] - self._rest_z)
 
     def lifted(self) -> bool:
         """The object's centre is at least the pack's ``success.lift_height`` above its resting height."""

@@ -27,6 +27,8 @@ frictionless, until the 1 mm that ends the rollout.) Contact settings: :class:`M
 
 from __future__ import annotations
 
+import contextlib
+
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -798,6 +800,24 @@ class MuJoCoWorld(PhysicsWorld):
         mujoco.mj_objectVelocity(self.m, self.d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, v, 0)
         return v[3:].copy(), v[:3].copy()
 
+    @contextlib.contextmanager
+    def awake(self):
+        if not self._sleep:
+            yield
+            return
+        m, d = self.m, self.d
+        m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        state = np.empty(mujoco.mj_stateSize(m, self._spec_state))
+        mujoco.mj_getState(m, d, state, self._spec_state)
+        mujoco.mj_resetData(m, d)  # which trees sleep is not in the state: this wakes everything
+        mujoco.mj_setState(m, d, state, self._spec_state)
+        mujoco.mj_forward(m, d)
+        self._nstep += 1
+        try:
+            yield
+        finally:
+            m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+
     def object_robot_links(self) -> frozenset[int]:
         if not self._flags() & _F_ROBOT_OBJ:
             return frozenset()
@@ -817,6 +837,14 @@ class MuJoCoWorld(PhysicsWorld):
 
     def self_collision(self) -> bool:
         return bool(self._flags() & _F_SELF)
+
+    def self_collision_links(self) -> list[tuple[int, int]]:
+        if not self._flags() & _F_SELF:
+            return []
+        con = self.d.contact
+        rows = np.flatnonzero(((self._pc & (OBJECT | TABLE | PLANE)) == 0) & (con.dist < -SELF_COLLISION_DEPTH))
+        pairs = (tuple(sorted((int(self._glink[con.geom[i, 0]]), int(self._glink[con.geom[i, 1]])))) for i in rows)
+        return list(dict.fromkeys(pairs))
 
     def apply_perturbation(self, p: Perturbation) -> None:
         m, d = self.m, self.d

@@ -264,6 +264,11 @@ class PyBulletWorld(PhysicsWorld):
                     return True
         return False
 
+    def self_collision_links(self) -> list[tuple[int, int]]:
+        c, body, depth = self.cid, self.robot, -SELF_COLLISION_DEPTH
+        return [(la, lb) for _, _, la, lb in self._pair_list_py
+                if pb.getClosestPoints(body, body, depth, la, lb, physicsClientId=c)]
+
     def _to_object_frame(self, point_world) -> np.ndarray:
         """World point -> object model frame (metres)."""
         c = self.cid
