@@ -209,3 +209,57 @@ def test_full_disk_keeps_the_previous_checkpoint(small_mount):
     (small_mount / "filler").unlink()  # room again: the resume finishes and equals an uninterrupted run
     s = run(cfg, d, resume=True, progress=False, evaluate=toy_evaluate)
     assert s["finished"] and s["rollouts"] == 400
+
+
+# ------------------------------------------------------------------------------ executors (issue 32)
+
+
+@pytest.mark.parametrize("size", ["-1", "0"])
+def test_chunk_size_below_one_is_refused_and_nothing_is_left(tmp_path, capsys, size):
+    d = tmp_path / "r"
+    one_line_error(capsys, ["run", "--executor", "process", "--workers", "2", "--chunk-size", size, "--out", str(d),
+                            "--budget", "12", "--mu", "12"], f"--chunk-size must be >= 1 genome per work message, got {size}")
+    assert not d.exists()
+    from e2r.runs.executors import make_executor
+
+    with pytest.raises(E2RError, match="--chunk-size must be >= 1"):  # the Python API, before any task is touched
+        make_executor(None, "process", 2, chunk_size=int(size))
+    with pytest.raises(E2RError, match="--chunk-size must be >= 1"):
+        run(RunConfig(budget=24, params=SMALL), d, progress=False, chunk_size=int(size))
+    assert not d.exists()
+
+
+def test_executor_returning_fewer_outcomes_is_an_error_not_a_finished_run(tmp_path):
+    d = tmp_path / "r"
+    calls = []
+
+    def short(genomes):  # the second generation loses its last genome
+        calls.append(len(genomes))
+        return toy_evaluate(genomes if len(calls) < 2 else genomes[:-1])
+
+    with pytest.raises(E2RError, match="returned 5 outcome\\(s\\) for the 6 genomes of generation 1") as exc:
+        run(RunConfig(budget=48, params=SMALL), d, progress=False, evaluate=short)
+    assert f"--resume {d}" in str(exc.value)
+    assert not (d / "summary.json").exists()
+    _, meta = load_tree(d / "checkpoint.npz")  # generation 0 is kept
+    assert meta["rollouts"] == 12
+    s = run(RunConfig(budget=48, params=SMALL), d, resume=True, progress=False, evaluate=toy_evaluate)
+    assert s["finished"] and s["rollouts"] == 48
+
+
+@pytest.mark.parametrize("how", ["no_dask", "bad_scheduler"])
+def test_executor_that_cannot_start_leaves_nothing(tmp_path, capsys, monkeypatch, how):
+    d = tmp_path / "r"
+    argv = ["run", "--out", str(d), "--budget", "12", "--mu", "12", "--no-progress"]
+    if how == "no_dask":
+        for mod in ("dask", "dask.distributed"):
+            monkeypatch.setitem(sys.modules, mod, None)  # as when the dask extra is not installed
+        argv += ["--executor", "dask", "--workers", "2"]
+        needle = "pip install 'e2r[dask]'"
+    else:
+        pytest.importorskip("dask.distributed")
+        argv += ["--scheduler", "nonsense://127.0.0.1:1"]
+        needle = "is not a Dask scheduler address"
+    for _ in range(2):  # the same command again gets the same line, not "already holds a run"
+        one_line_error(capsys, argv, needle)
+        assert not d.exists()

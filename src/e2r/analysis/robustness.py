@@ -375,10 +375,11 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     scores of different backends or physics versions are never mixed in one file. Returns the JSON
     summary.
     """
-    from e2r.runs.executors import make_executor
+    from e2r.runs.executors import check_executor_args, make_executor
     from e2r.runs.repertoire import load_repertoire
     from e2r.physics.task import make_task
 
+    check_executor_args(executor, workers, chunk_size)
     run_dir = Path(run_dir)
     crits = parse_criteria(criteria)
     if isinstance(trials, int) and not isinstance(trials, bool):

@@ -98,6 +98,20 @@ def _put_row(out: Outcomes, i: int, one: Outcomes, j: int = 0) -> None:
         getattr(out, name)[i] = getattr(one, name)[j]
 
 
+def check_executor_args(executor: str | None = None, workers: int = 1, chunk_size: int | None = None) -> None:
+    """E2RError (one line naming the option) for an unknown executor, ``workers`` below 1 or a
+    ``chunk_size`` below 1 (None is the default split): a negative chunk size would split a batch
+    into no chunk at all and a run would "finish" without simulating anything."""
+    if executor is not None and executor not in EXECUTORS:
+        raise E2RError(f"unknown executor {executor!r}; choose from {', '.join(EXECUTORS)}")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise E2RError(f"--workers must be >= 1, got {workers}")
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
+                                   or chunk_size < 1):
+        raise E2RError(f"--chunk-size must be >= 1 genome per work message, got {chunk_size}; leave it out for the "
+                       "default (about 4 chunks per worker per batch)")
+
+
 def _batch(task, genomes: np.ndarray, chunk_size: int | None, workers: int) -> tuple[np.ndarray, Outcomes, list[np.ndarray]]:
     """Checked genomes (n, d), their empty outcome rows, and the genome indices split in chunks of
     ``chunk_size`` (default: about 4 chunks per worker)."""
@@ -199,8 +213,7 @@ class ProcessExecutor(_Executor):
 
     def __init__(self, task, workers: int = 2, chunk_size: int | None = None, start_method: str = "spawn",
                  max_crashes: int = 2) -> None:
-        if workers < 1:
-            raise E2RError(f"--workers must be >= 1, got {workers}")
+        check_executor_args("process", workers, chunk_size)
         self.task, self.workers, self.chunk_size, self.max_crashes = task, workers, chunk_size, max_crashes
         self._ctx = mp.get_context(start_method)
         self._next_id = 0
@@ -373,6 +386,7 @@ class DaskExecutor(_Executor):
 
     def __init__(self, task, workers: int = 2, scheduler: str | None = None, chunk_size: int | None = None,
                  dashboard: str | None = None) -> None:
+        check_executor_args("dask", 1 if scheduler else workers, chunk_size)
         try:
             import dask
             from dask.distributed import Client, LocalCluster
@@ -386,9 +400,10 @@ class DaskExecutor(_Executor):
             except (OSError, TimeoutError) as exc:
                 raise E2RError(f"cannot reach the Dask scheduler at {scheduler} ({exc}); check the address "
                                "(tcp://HOST:PORT) and that the scheduler is running") from None
+            except ValueError as exc:  # not an address (unknown scheme, no port)
+                raise E2RError(f"--scheduler {scheduler} is not a Dask scheduler address ({exc}); write it as "
+                               "tcp://HOST:PORT") from None
         else:
-            if workers < 1:
-                raise E2RError(f"--workers must be >= 1, got {workers}")
             with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.daemon": False}):
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                              dashboard_address=dashboard, silence_logs=logging.ERROR)
@@ -461,6 +476,7 @@ def make_executor(task, executor: str | None = None, workers: int = 1, scheduler
     """The executor named ``executor`` (None: "process" when ``workers`` > 1 else "serial";
     "dask" when a ``scheduler`` address is given). ``dashboard``: address of the Dask dashboard of a
     self-started cluster (e.g. ":8787"; default: no dashboard)."""
+    check_executor_args(executor, workers, chunk_size)
     if executor is None:
         executor = "dask" if scheduler else ("process" if workers > 1 else "serial")
     if executor == "serial":

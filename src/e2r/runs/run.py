@@ -349,8 +349,11 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     """
     from e2r.physics.task import make_task
 
+    from e2r.runs.executors import check_executor_args, make_executor
+
     out = Path(out_dir)
     check_dir(out, resume, force)
+    check_executor_args(executor, workers, chunk_size)
     cfg = cfg.resolved()
     task = make_task(cfg.robot, cfg.object, sim=cfg.sim)
     described = None  # task.describe(), computed once: it hashes every model file
@@ -380,9 +383,17 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     if cfg.init_genomes is not None:  # read and checked before anything is written
         copy = out / INIT_GENOMES_FILE
         seeds = load_init_genomes(copy if resume and copy.exists() else cfg.init_genomes, task.genome_dim)
-    prepare_dir(out, resume, force)
-    handler = _file_log(out) if log_file else None
     pool = None
+    if evaluate is None:  # started before anything is written: an executor that cannot start leaves nothing
+        kw = {} if dashboard is None else {"dashboard": dashboard}
+        pool = make_executor(task, executor, workers, scheduler, chunk_size, **kw)
+    try:
+        prepare_dir(out, resume, force)
+    except BaseException:
+        if pool is not None:
+            pool.close()
+        raise
+    handler = _file_log(out) if log_file else None
     try:
         with _io_errors(out, algo if resumed else None):
             if resumed:
@@ -406,11 +417,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
             write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": described,
                                              **init_doc})
         on_rollout = None
-        if evaluate is None:
-            from e2r.runs.executors import make_executor
-
-            kw = {} if dashboard is None else {"dashboard": dashboard}
-            pool = make_executor(task, executor, workers, scheduler, chunk_size, **kw)
+        if pool is not None:
             evaluate = pool.evaluate
             on_rollout = True
             log.info("executor %s with %d worker(s)", pool.name, pool.workers)
@@ -515,10 +522,16 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
               f"e2r run --resume {out}")
     with io, _Signals(second) as sig, open(out / "metrics.jsonl", "a") as metrics:
         while algo.n_evaluated + algo.next_batch_size <= cfg.budget:
-            genomes = algo.ask()
+            pending = algo.pending_genomes  # asked before a checkpoint, not yet told: evaluated first
+            genomes = algo.ask() if pending is None else pending
             t_gen = time.perf_counter()
             outcomes = evaluate(genomes, **kw)
             t_eval = time.perf_counter() - t_gen
+            if len(outcomes) != len(genomes):  # never a finished run that simulated less than it counts
+                checkpoint(wall_before + time.perf_counter() - t_start)  # the generations before this one
+                raise E2RError(f"the executor returned {len(outcomes)} outcome(s) for the {len(genomes)} genomes of "
+                               f"generation {algo.generation + 1 if algo.n_evaluated else 0}: nothing of that generation was kept; the run is "
+                               f"checkpointed at {algo.n_evaluated} rollouts: resume it with e2r run --resume {out}")
             info = algo.tell(genomes, outcomes)
             if first_success is None and len(algo.successes):
                 first_success = int(algo.successes.rollout_index.min())
