@@ -322,7 +322,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         _check_names(c.robots, c.objects)
         validate(c)
         try:
-            counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress)
+            counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress, force=args.force)
         except KeyboardInterrupt:
             print(f"e2r: interrupted; finished runs are kept and the others checkpointed: run the same command "
                   f"again to resume the campaign in {out}", file=sys.stderr)
@@ -528,6 +528,9 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--executor", choices=["serial", "process", "dask"], default=None, help="each run's executor")
     cp.add_argument("--workers", type=int, default=None,
                     help="each run's workers (default 1: --jobs runs at once keep the cores busy)")
+    cp.add_argument("--force", action="store_true",
+                    help="write the campaign into a non-empty folder that is not one, or run into run folders "
+                         "holding other files (those files are kept)")
     cp.add_argument("--report-only", action="store_true", help="only (re)write the report of DIR")
     cp.add_argument("--no-report", action="store_true", help="run, but do not write the report")
     cp.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -563,7 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="minimum score (default 0.8; 0: diversity alone, no scores needed)")
     se.add_argument("--criterion", default="mdr", help="score used (default mdr)")
     se.add_argument("--out", required=True, metavar="SUBDIR", help="output run directory (relative: inside DIR)")
-    se.add_argument("--force", action="store_true", help="overwrite a non-selection directory")
+    se.add_argument("--force", action="store_true", help="replace the selection already in --out, or write into a non-empty folder")
     se.set_defaults(func=_cmd_select)
     from e2r.export import add_export_parser
     from e2r.export.replay import add_replay_parser

@@ -135,3 +135,31 @@ def test_a_mujoco_mdr_selection_that_finds_nothing_points_to_pybullet(tmp_path):
     with pytest.raises(E2RError, match=r"lower --min-robustness, or score on PyBullet \(e2r robustness .*weak "
                                        r"--sim pybullet --force\)"):
         select(weak, 2, "x")
+
+
+def test_select_does_not_replace_a_selection_without_force(tmp_path, capsys):
+    b2 = [[0, 0, 0], [0.3, 0, 0], [1.0, 1.0, 1.0]]
+    d = write_rep(tmp_path / "run", b2, scores=[0.9, 1.0, 0.8])
+    assert main(["select", str(d), "--k", "2", "--out", "best"]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in (d / "best").iterdir()}
+    assert main(["select", str(d), "--k", "1", "--out", "best", "--min-robustness", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "already holds a selection" in err and "--force" in err and err.count("\n") == 1, err
+    assert {p.name: p.read_bytes() for p in (d / "best").iterdir()} == before  # untouched
+    # --force replaces it as a whole: the old selection's scores do not stay beside a selection without them
+    bare = write_rep(tmp_path / "bare", b2)
+    assert main(["select", str(bare), "--k", "2", "--out", str(d / "best"), "--min-robustness", "0", "--force"]) == 0
+    capsys.readouterr()
+    assert not (d / "best" / "robustness.npz").exists() and len(load_repertoire(d / "best")) == 2
+    # a folder that is not a selection, a file, and the run itself
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "a.txt").write_text("keep")
+    (tmp_path / "file").write_text("x")
+    for out, msg in ((tmp_path / "notes", "non-empty folder that is not an e2r selection"),
+                     (tmp_path / "file", "is not a directory"), (".", "is the run")):
+        assert main(["select", str(d), "--k", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in (tmp_path / "notes").iterdir()) == ["a.txt"]
+    assert len(load_repertoire(d)) == 3

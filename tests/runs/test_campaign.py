@@ -151,3 +151,53 @@ def test_a_signal_to_compare_alone_checkpoints_its_running_runs(tmp_path, sig):
         assert "interrupted twice" not in log  # one signal each, not two
         summary = json.loads((d / "summary.json").read_text())
         assert (d / "checkpoint.npz").exists() and not summary["finished"] and summary["rollouts"] < 100000
+
+
+def test_compare_refuses_what_e2r_run_refuses_and_leaves_nothing(tmp_path, capsys):
+    """A folder holding other files than a campaign's, a cell folder holding a stray file, a file at a cell
+    path: one line each, nothing written (no campaign.json); --force runs into the stray cell folder."""
+    from e2r.runs.storage import write_json
+
+    argv = ["compare", "--robots", "kuka_claw", "--objects", "pb_mug", "--algos", "random", "--seeds", "1",
+            "--budget", "4", "--set", "mu=4", "--set", "lambda_=4", "--workers", "1", "--no-progress", "--no-report"]
+
+    def refused(out, *needles):
+        assert main([*argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "Traceback" not in err, err
+        for n in needles:
+            assert n in err, (n, err)
+
+    thesis = tmp_path / "thesis"
+    thesis.mkdir()
+    (thesis / "chapter1.tex").write_text("keep me")
+    refused(thesis, "non-empty folder that is not an e2r campaign", "chapter1.tex", "--force")
+    assert sorted(p.name for p in thesis.iterdir()) == ["chapter1.tex"]
+    c = Campaign(robots=["kuka_claw"], objects=["pb_mug"], algos=["random"], seeds=[0], budget=4,
+                 params={"mu": 4, "lambda_": 4}, run_args=["--workers", "1"])
+    out = tmp_path / "c"
+    cell = run_dir(out, "kuka_claw", "pb_mug", "random", 0)
+    cell.mkdir(parents=True)
+    write_json(out / "campaign.json", c.to_dict())
+    before = (out / "campaign.json").read_bytes()
+    (cell / "notes.txt").write_text("mine")
+    refused(out, "holds files that are not e2r's (notes.txt)", "--force")
+    assert sorted(p.name for p in cell.iterdir()) == ["notes.txt"]
+    (cell / "notes.txt").unlink()
+    cell.rmdir()
+    cell.parent.rmdir()
+    cell.parent.write_text("a file where a folder goes")
+    refused(out, f"{cell.parent} is a file where the campaign puts the run kuka_claw/pb_mug/random/s0")
+    assert (out / "campaign.json").read_bytes() == before
+    fresh = tmp_path / "fresh"
+    (fresh / "runs" / "kuka_claw").mkdir(parents=True)
+    (fresh / "runs" / "kuka_claw" / "pb_mug").write_text("x")
+    with pytest.raises(E2RError, match="is a file where the campaign puts"):
+        run_campaign(c, fresh, progress=False, force=True)  # even with --force
+    assert not (fresh / "campaign.json").exists()
+    # --force: the run goes into the cell folder, the stray file is kept
+    cell.parent.unlink()
+    cell.mkdir(parents=True)
+    (cell / "notes.txt").write_text("mine")
+    assert _counts(run_campaign(c, out, progress=False, force=True)) == {"done": 0, "ran": 1, "failed": 0}
+    assert (cell / "notes.txt").read_text() == "mine" and (cell / "summary.json").exists()

@@ -528,6 +528,11 @@ def farthest_point_sampling(x: np.ndarray, k: int, first: int = 0) -> np.ndarray
     return np.asarray(picked, np.int64)
 
 
+SELECTION_FILES = ("repertoire.npz", "repertoire.json", "config.json", "summary.json", "robustness.npz",
+                   "robustness.json", "selection.json")
+"""What :func:`select` writes into its ``--out``."""
+
+
 def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float | None = ROBUST,
            criterion: str = "mdr", force: bool = False) -> dict:
     """The ``k`` most diverse grasps among those scoring >= ``min_robustness`` on ``criterion``
@@ -575,8 +580,20 @@ def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float |
     dest = Path(out)
     if not dest.is_absolute():
         dest = src / dest
-    if dest.exists() and any(dest.iterdir()) and not (dest / "selection.json").exists() and not force:
-        raise E2RError(f"{dest} exists and is not an e2r selection; pick another --out or pass --force")
+    if dest.resolve() == src.resolve():
+        raise E2RError(f"--out {out} is the run {src} itself: its repertoire would be replaced by the selection; "
+                       "pick another --out (a relative one goes inside the run)")
+    if dest.exists() and not dest.is_dir():
+        raise E2RError(f"--out {dest} exists and is not a directory; pick another --out")
+    if dest.is_dir() and any(dest.iterdir()):
+        if (dest / "selection.json").exists():
+            if not force:
+                raise E2RError(f"{dest} already holds a selection; pass --force to replace it, or pick another --out")
+            for name in SELECTION_FILES:  # replaced as a whole: no score file of the old selection stays
+                (dest / name).unlink(missing_ok=True)
+        elif not force:
+            raise E2RError(f"{dest} is a non-empty folder that is not an e2r selection; pick another --out, or pass "
+                           "--force to write the selection into it (other files are kept)")
     dest.mkdir(parents=True, exist_ok=True)
     save_arrays(dest, subset_arrays(rep.arrays, picked), {**rep.meta, "selected_from": str(src.resolve()),
                                                            "source_rows": draw_keys(rep)[picked].tolist()})

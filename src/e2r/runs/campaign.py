@@ -190,21 +190,63 @@ def read_failure(d: Path) -> dict | None:
         return None
 
 
-def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: bool = True) -> dict:
+CAMPAIGN_FILES = ("campaign.json", "runs", "report.md", "report.json", "runs.csv", "figure_data.npz")
+"""What e2r writes at the top of a campaign directory (and ``fig*.png``)."""
+
+
+def _shown_names(names: list[str]) -> str:
+    return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+
+
+def check_campaign_dir(c: Campaign, out: Path, force: bool = False) -> None:
+    """Refuse, touching nothing, the rules of ``e2r run --out``: ``out`` or a path where a cell's run
+    goes that is a file; without ``force``, an ``out`` without ``campaign.json`` that holds other
+    files than a campaign's, and a cell folder holding files that are not e2r's."""
+    from e2r.runs.run import OWN_FILES
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise E2RError(f"--out {out} exists and is not a directory; choose another --out")
+    if out.is_dir() and not (out / "campaign.json").exists() and not force:
+        names = sorted(p.name for p in out.iterdir() if p.name not in CAMPAIGN_FILES and not p.name.endswith(".tmp")
+                       and not (p.name.startswith("fig") and p.name.endswith(".png")))
+        if names:
+            raise E2RError(f"--out {out} is a non-empty folder that is not an e2r campaign (it holds "
+                           f"{_shown_names(names)}); choose a new or empty folder, or add --force to write the campaign "
+                           "into it (other files are kept)")
+    for robot, obj, algo, seed in c.cells():
+        d = run_dir(out, robot, obj, algo, seed)
+        name = f"{robot}/{obj}/{algo}/s{seed}"
+        p = out
+        for part in d.relative_to(out).parts:
+            p = p / part
+            if p.exists() and not p.is_dir():
+                raise E2RError(f"{p} is a file where the campaign puts the run {name}; move it away or choose "
+                               "another --out")
+        if d.is_dir() and not force:
+            foreign = sorted(q.name for q in d.iterdir() if q.name not in OWN_FILES and not q.name.endswith(".tmp"))
+            if foreign:
+                raise E2RError(f"the run folder {d} holds files that are not e2r's ({_shown_names(foreign)}); move "
+                               "them away, or add --force to run into it (other files are kept)")
+
+
+def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: bool = True,
+                 force: bool = False) -> dict:
     """Run (or resume) every cell of ``c`` into ``out``, ``jobs`` at a time.
 
     Returns counts ``{"done", "ran", "failed"}`` and ``failures``: ``[{"run", "dir", "exit",
     "reason"}]``. A failed run gets a ``failed.json`` (its one-line reason, also in the report) and
-    its ``stderr.log``; the next call tries it again.
+    its ``stderr.log``; the next call tries it again. ``force``: write into a non-empty folder that
+    is not a campaign, and run into cell folders holding other files (see :func:`check_campaign_dir`).
+    A refused campaign (E2RError) leaves ``out`` as it was.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_campaign_dir(c, out, force)
     prev = out / "campaign.json"
     if prev.exists():
         old = load_campaign(out)
         if old.params != c.params:
             raise E2RError(f"{out} holds a campaign with other hyper-parameters ({old.params}); use another --out")
-    write_json(prev, c.to_dict())
     todo = []
     done = 0
     described: dict[tuple[str, str], dict] = {}
@@ -217,6 +259,8 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
             done += 1
         else:
             todo.append((robot, obj, algo, seed, d, state))
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(prev, c.to_dict())
     log.info("campaign %s: %d runs finished, %d to run", out, done, len(todo))
     bar = None
     if progress:
