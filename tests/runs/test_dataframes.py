@@ -45,3 +45,17 @@ def test_metrics_are_flattened_one_row_per_generation(toy_run):
     assert {"rollouts", "successes", "eligible.b1", "novelty.b1.mean", "approach_coverage"} <= set(df.columns)
     assert df["novelty.b1.mean"].iloc[-1] == recs[-1]["novelty"]["b1"]["mean"]
     assert flatten_record({"a": {"b": {"c": 1}}, "d": 2}) == {"a.b.c": 1, "d": 2}
+
+
+def test_a_run_without_success_gives_an_empty_dataframe_with_the_columns(toy_run, tmp_path):
+    def never(genomes):
+        g = genomes.copy()
+        g[:, 1] = -1.0  # toy_evaluate: no success below gene 1 = 0.3
+        return toy_evaluate(g)
+
+    run(RunConfig(budget=24, params={"mu": 12, "lambda_": 6}), tmp_path / "none", progress=False, evaluate=never)
+    rep = load_repertoire(tmp_path / "none")
+    assert len(rep) == 0
+    df = rep.to_dataframe()
+    assert len(df) == 0 and list(df.columns) == list(load_repertoire(toy_run).to_dataframe().columns)
+    assert "genome_21" in df.columns

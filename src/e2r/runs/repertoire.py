@@ -118,7 +118,8 @@ class Repertoire:
         'e2r[data]'``). Columns: ``rollout_index``, ``generation``, ``t_touch``, ``t_close``, ``lift``
         (m), ``table_contact``, ``path_len`` (points of the end-effector path), vectors split per
         component (``b1_x``/``_y``/``_z``, ``b3_qx``/``_qy``/``_qz``/``_qw``, ``contact_point_x``..., in
-        m) and ``genome_0`` .. ``genome_{d-1}``. The paths stay in :meth:`path`."""
+        m) and ``genome_0`` .. ``genome_{d-1}``. The paths stay in :meth:`path`. A run without a
+        success gives an empty DataFrame with the same columns."""
         try:
             import pandas as pd
         except ImportError:
@@ -135,7 +136,9 @@ class Repertoire:
         for name in ("b3", "b5"):
             for j, axis in enumerate(("qx", "qy", "qz", "qw")):
                 cols[f"{name}_{axis}"] = np.asarray(a[name]).reshape(n, 4)[:, j]
-        genome = np.asarray(a["genome"]).reshape(n, -1)
+        genome = np.asarray(a["genome"])
+        dim = genome.shape[1] if genome.ndim == 2 else int(self.meta.get("genome_dim") or genome.size // max(n, 1))
+        genome = genome.reshape(n, dim)  # reshape(0, -1) cannot infer the genes of an empty repertoire
         for j in range(genome.shape[1]):
             cols[f"genome_{j}"] = genome[:, j]
         return pd.DataFrame(cols)
