@@ -87,6 +87,10 @@ def _cmd_assets_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pieces(n: int) -> str:
+    return f"{n} convex piece{'' if n == 1 else 's'}"
+
+
 def _cmd_import_object(args: argparse.Namespace) -> int:
     from e2r.assets.mesh_import import import_object
 
@@ -94,7 +98,7 @@ def _cmd_import_object(args: argparse.Namespace) -> int:
                         force=args.force, decomposer=args.decomposer, max_pieces=args.max_pieces)
     sx, sy, sz = (100 * v for v in rep.size)
     err = f"; error vs the mesh: mean {rep.error.mean_mm:.2f} mm, max {rep.error.max_mm:.2f} mm" if rep.error else ""
-    print(f"wrote {rep.folder} ({rep.pieces} convex pieces, {sx:.1f} x {sy:.1f} x {sz:.1f} cm, centre of mass "
+    print(f"wrote {rep.folder} ({_pieces(rep.pieces)}, {sx:.1f} x {sy:.1f} x {sz:.1f} cm, centre of mass "
           f"{100 * rep.com_height:.1f} cm above its resting face{err}); use it with --assets {args.out} --object {args.name}")
     return 0
 
@@ -140,7 +144,7 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
         raise E2RError("--sectors, --z-cuts, --handle-segments and --handle-tolerance are options of --method cup")
     rep = decompose_pack(folder, args.max_pieces, threshold=args.threshold, seed=args.seed, method=args.method, cup=cup,
                          inertia_axes=args.inertia_axes)
-    print(f"wrote {folder}/collision.obj: {rep.pieces} convex pieces; error vs the visual mesh: mean "
+    print(f"wrote {folder}/collision.obj: {_pieces(rep.pieces)}; error vs the visual mesh: mean "
           f"{rep.error.mean_mm:.2f} mm, max {rep.error.max_mm:.2f} mm (recorded in {folder}/collision.toml)")
     return 0
 

@@ -1,5 +1,6 @@
 """``e2r assets import-object``: a mesh becomes an object pack that rests on the table."""
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -143,3 +144,33 @@ def test_vhacd_works_after_coacd_was_asked_for(tmp_path):
     res = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-500:]
     assert int(res.stdout.split()[-1]) >= 1
+
+
+def test_a_plain_box_imports_and_decomposes_without_a_gimbal_lock_warning(tmp_path, capsys):
+    """The principal axes of a 2 x 5 x 9 cm box are a pitch of 90 degrees: scipy's as_euler warns
+    "Gimbal lock detected" (the rpy is still right); e2r neither shows it nor writes "1 convex pieces"."""
+    import warnings
+
+    from scipy.spatial import ConvexHull
+    from scipy.spatial.transform import Rotation
+
+    from e2r.assets.meshes import urdf_rpy
+    from e2r.cli import main
+
+    v = _box(0.02, 0.05, 0.09)
+    faces = ConvexHull(v).simplices.copy()
+    for i, t in enumerate(faces):  # outward normals
+        if np.dot(np.cross(v[t[1]] - v[t[0]], v[t[2]] - v[t[0]]), v[t[0]] - v.mean(0)) < 0:
+            faces[i] = t[[0, 2, 1]]
+    write_obj(tmp_path / "box.obj", v, faces)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning fails the test
+        assert main(["assets", "import-object", str(tmp_path / "box.obj"), "--name", "box", "--mass", "0.1",
+                     "--out", str(tmp_path), "--resolution", "20000"]) == 0
+        out = capsys.readouterr().out
+        assert "(1 convex piece, " in out
+        axes = principal_axes(solid_properties([v], 0.1).inertia)[1]
+        np.testing.assert_allclose(Rotation.from_euler("xyz", urdf_rpy(axes)).as_matrix(), axes, atol=1e-9)
+        if importlib.util.find_spec("coacd") is not None:
+            assert main(["assets", "decompose", str(tmp_path / "objects" / "box"), "--max-pieces", "2"]) == 0
+            assert ": 1 convex piece; " in capsys.readouterr().out

@@ -164,20 +164,33 @@ def test_a_grasp_that_no_longer_reproduces_is_reported_with_exit_status_1(claw_t
     assert res["stored_t_touch"] == int(out.t_touch[0]) and res["t_touch"] != res["stored_t_touch"]
 
 
-def test_replay_of_a_run_of_another_physics_revision_warns_in_one_line(run_dir, claw_task, tmp_path, capsys):
+def test_replay_of_a_run_of_another_physics_revision_is_refused_in_one_line(run_dir, claw_task, tmp_path, capsys):
+    """Refused (exit 2, one line naming the runs that do replay and --anyway) unless --anyway, which
+    re-simulates it on today's system with a one-line warning."""
     import shutil
 
-    old = tmp_path / "old"
+    from e2r.cli import main
+
+    campaign = tmp_path / "c"
+    old, same = (campaign / "runs" / "kuka_claw" / "pb_mug" / "e2r" / s for s in ("s0", "s1"))
+    (campaign / "runs").mkdir(parents=True)
+    (campaign / "campaign.json").write_text("{}")
     shutil.copytree(run_dir, old)
+    shutil.copytree(run_dir, same)
     doc = json.loads((old / "config.json").read_text())
     doc["task"] = {**claw_task.describe(), "physics_revision": 1}
     (old / "config.json").write_text(json.dumps(doc))
-    res = replay(old, 0)
+    (same / "config.json").write_text(json.dumps({**doc, "task": claw_task.describe()}))
+    with pytest.raises(E2RError, match="physics revision 1 of pybullet") as exc:
+        replay(old, 0)
+    assert "of this campaign's 2 kuka_claw + pb_mug runs: e2r/s1" in str(exc.value) and "--anyway" in str(exc.value)
+    assert main(["replay", str(old)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("e2r: error: ") and "\n" not in err and "--anyway" in err
+    res = replay(old, 0, anyway=True)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("e2r: warning: ") and "physics revision 1 of pybullet" in err[0]
     assert "the grasp is re-simulated on this e2r's system and may not reproduce" in err[0]
-    assert res["reproduced"]  # still replayed (PyBullet's revisions 1 and 2 agree on this grasp)
-    doc["task"] = claw_task.describe()  # the same system: no warning
-    (old / "config.json").write_text(json.dumps(doc))
-    replay(old, 0)
+    assert res["reproduced"]  # replayed (PyBullet's revisions 1 and 2 agree on this grasp)
+    replay(same, 0)  # the same system: no refusal, no warning
     assert capsys.readouterr().err == ""

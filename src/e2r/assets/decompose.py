@@ -312,7 +312,7 @@ def decompose_pack(folder, max_pieces: int | None, threshold: float = 0.05, seed
 
     from scipy.spatial.transform import Rotation
 
-    from e2r.assets.meshes import principal_axes, read_mesh, solid_properties
+    from e2r.assets.meshes import principal_axes, read_mesh, solid_properties, urdf_rpy
     from e2r.assets.packs import OBJECT_FILE, read_toml
 
     folder = Path(folder)
@@ -390,7 +390,7 @@ def decompose_pack(folder, max_pieces: int | None, threshold: float = 0.05, seed
         inertial.append(ET.Comment(f" uniform density over the {len(pieces)} collision pieces (e2r assets decompose); "
                                    "inertial frame = principal axes at the centre of mass "))
         ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.9g}" for v in props.com),
-                      rpy=" ".join(f"{v:.9g}" for v in Rotation.from_matrix(axes).as_euler("xyz")))
+                      rpy=" ".join(f"{v:.9g}" for v in urdf_rpy(axes)))
         ET.SubElement(inertial, "mass", value=f"{mass:.9g}")
         ET.SubElement(inertial, "inertia", ixx=f"{moments[0]:.9g}", ixy="0", ixz="0", iyy=f"{moments[1]:.9g}", iyz="0",
                       izz=f"{moments[2]:.9g}")

@@ -222,10 +222,7 @@ def import_object(
     props = solid_properties(scaled, float(mass))
     moments, axes = principal_axes(props.inertia)
 
-    from scipy.spatial.transform import Rotation
-
-    def rpy(rot: np.ndarray) -> np.ndarray:
-        return Rotation.from_matrix(rot).as_euler("xyz")  # URDF rpy: R = Rz(y) Ry(p) Rx(r)
+    from e2r.assets.meshes import urdf_rpy as rpy  # URDF rpy: R = Rz(y) Ry(p) Rx(r)
 
     allv = np.vstack(scaled)
     comment = f"{name}: imported by e2r from {mesh.name}, scale {scale:g}, mass {mass:g} kg"

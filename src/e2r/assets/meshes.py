@@ -254,3 +254,16 @@ def _quiet():
         os.dup2(saved[1], 2)
         for fd in saved:
             os.close(fd)
+
+
+def urdf_rpy(rot: np.ndarray) -> np.ndarray:
+    """URDF roll, pitch, yaw (``R = Rz(y) Ry(p) Rx(r)``) of the rotation matrix ``rot``. At a pitch of
+    +-90 degrees (e.g. the principal axes of a plain box) roll and yaw are not unique: scipy sets the
+    yaw to zero, which still gives ``rot``, and warns "Gimbal lock detected": that warning is not shown."""
+    import warnings
+
+    from scipy.spatial.transform import Rotation
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Gimbal lock detected")
+        return Rotation.from_matrix(rot).as_euler("xyz")

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from e2r.errors import E2RError
-from e2r.runs.rundir import read_run, warn_if_other_system
+from e2r.runs.rundir import check_same_system, read_run, recorded_task, same_system_siblings, warn_if_other_system
 
 CAMERA_DISTANCE = 1.0
 """m: camera distance from the point it looks at (see ``CAMERA_LIFT``)."""
@@ -107,7 +107,8 @@ def _has_display() -> bool:
 
 
 def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | None = None, gui: bool = False,
-           every: int = 8, size: tuple[int, int] = DEFAULT_SIZE, assets=None, sim: str | None = None) -> dict:
+           every: int = 8, size: tuple[int, int] = DEFAULT_SIZE, assets=None, sim: str | None = None,
+           anyway: bool = False) -> dict:
     """Re-evaluate success ``index`` of the run in ``run_dir``; optionally render it.
 
     ``gif``: write an animated GIF there (headless), one frame every ``every`` control steps, of
@@ -115,7 +116,10 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     object, success, t_touch, time; left out below 66 pixels of height). ``gui``: replay in a pybullet window in real time (needs a
     display). ``assets``: asset folder(s), as for :func:`e2r.make_task`. ``sim``: physics backend
     (default: the run's own); a MuJoCo replay is drawn by mirroring its state into a PyBullet scene
-    at every frame (same models, same camera). Returns ``{"index",
+    at every frame (same models, same camera). A run recorded on another simulated system (physics
+    revision, backend version or assets digest: :func:`e2r.runs.rundir.check_same_system`) is
+    refused (E2RError) unless ``anyway``: then it is re-simulated on today's system, with a warning
+    line; another backend asked for with ``sim`` is a warning only. Returns ``{"index",
     "success", "t_touch", "stored_t_touch", "reproduced", "gif", "frames"}``; ``reproduced`` is
     True when the replay still succeeds with the stored t_touch. Raises E2RError on a missing or
     corrupt run, an empty repertoire or an index out of range.
@@ -148,7 +152,11 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
     if gif is not None:
         _pil()  # fail before simulating when Pillow is missing
     task = make_task(robot, obj, assets=assets, sim=backend)
-    warn_if_other_system(d, task.describe(), "the grasp is")
+    now = task.describe()
+    if anyway or backend != rec.backend:
+        warn_if_other_system(d, now, "the grasp is")
+    else:
+        _refuse_other_system(d, now)
     genome = genomes[index]
     if genome.shape != (task.genome_dim,):
         raise E2RError(f"the repertoire in {d} holds genomes of shape {genome.shape}, but {robot} takes "
@@ -190,6 +198,26 @@ def replay(run_dir: str | os.PathLike, index: int = 0, gif: str | os.PathLike | 
         "gif": None if gif is None else str(gif),
         "frames": len(frames),
     }
+
+
+def _refuse_other_system(d: Path, now: dict) -> None:
+    """One E2RError line when run ``d`` was recorded on another simulated system than ``now``: which
+    runs do replay (those made on this system; in a campaign, the cells that were), and --anyway."""
+    then = recorded_task(d)
+    siblings = same_system_siblings(d, now)
+    if siblings is None:
+        which = "replay a run made with this e2r"
+    else:
+        same, total = siblings
+        pair = f"{now.get('robot', {}).get('name', '?')} + {now.get('object', {}).get('name', '?')}"
+        if same:
+            shown = ", ".join(same[:4]) + (f" and {len(same) - 4} more" if len(same) > 4 else "")
+            which = f"replay a run recorded on this system (of this campaign's {total} {pair} runs: {shown})"
+        else:
+            which = (f"none of this campaign's {total} {pair} runs was recorded on this system; replay a run made "
+                     "with this e2r")
+    check_same_system(d, then, now, f"{which}, or pass --anyway to re-simulate the grasp on today's system (it may "
+                                    "not reproduce)", release="replay it")
 
 
 def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, size: tuple[int, int], view=None):
@@ -268,6 +296,9 @@ def add_replay_parser(sub) -> None:
                     help="physics backend (default: the run's own)")
     rp.add_argument("--assets", default=None,
                     help="asset folder(s) with model files and packs, ':'-separated (default: $E2R_ASSETS)")
+    rp.add_argument("--anyway", action="store_true",
+                    help="re-simulate a run recorded on another simulated system (physics revision, backend "
+                         "version, assets) on today's, where it may not reproduce (default: refused)")
     rp.set_defaults(func=_cmd_replay)
 
 
@@ -277,6 +308,6 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
         os.environ[ASSETS_ENV] = os.pathsep.join(str(f) for f in asset_folders(args.assets))
     result = replay(args.dir, args.index, gif=args.gif, gui=args.gui, every=args.every, size=_parse_size(args.size),
-                    sim=args.sim)
+                    sim=args.sim, anyway=args.anyway)
     print(json.dumps(result), flush=True)
     return 0 if result["reproduced"] else 1

@@ -64,12 +64,13 @@ def recorded_task(run_dir: str | Path) -> dict:
     return task if isinstance(task, dict) else {}
 
 
-def check_same_system(run_dir: str | Path, then: dict, now: dict, fix: str) -> None:
+def check_same_system(run_dir: str | Path, then: dict, now: dict, fix: str, release: str = "continue it") -> None:
     """E2RError unless the task described by ``then`` (recorded in ``run_dir``) and ``now`` (a
     ``GraspTask.describe()``) simulate the same system: the same backend, backend version, e2r
     physics revision and assets digest. ``fix``: the way out named last in the message (e.g.
     ``"start a new run in another DIR"``). A run recorded before a field existed: a missing physics
-    revision is revision 1; a missing version or digest is not checked."""
+    revision is revision 1; a missing version or digest is not checked. ``release``: what the user
+    could do with the e2r release that made the run (the last words of a revision change)."""
     if not then:
         return
     d = Path(run_dir)
@@ -85,7 +86,7 @@ def check_same_system(run_dir: str | Path, then: dict, now: dict, fix: str) -> N
     if r_then != r_now:
         raise E2RError(f"{d} was run at e2r physics revision {r_then} of {b_now} and this e2r simulates revision "
                        f"{r_now} (a deliberate change of the simulated system): results would mix two simulated "
-                       f"systems; {fix}, or continue it with the e2r release that made it")
+                       f"systems; {fix}, or {release} with the e2r release that made it")
     g_then, g_now = then.get("assets_digest"), now["assets_digest"]
     if g_then is not None and g_then != g_now:
         robot = now.get("robot", {}).get("name", "the robot")
@@ -110,3 +111,24 @@ def warn_if_other_system(run_dir: str | Path, now: dict, what: str = "its grasps
         print(msg, file=sys.stderr)
         return msg
     return None
+
+
+def same_system_siblings(run_dir: str | Path, now: dict) -> tuple[list[str], int] | None:
+    """When ``run_dir`` is a cell of an ``e2r compare`` campaign (``DIR/runs/ROBOT/OBJECT/ALGO/sSEED``
+    under a ``campaign.json``): the cells of the same robot and object recorded on the system ``now``
+    describes (as ``ALGO/sSEED``), and how many such cells there are; None outside a campaign."""
+    d = Path(run_dir).resolve()
+    if len(d.parents) < 5 or not (d.parents[4] / "campaign.json").is_file() or d.parents[3].name != "runs":
+        return None
+    same, total = [], 0
+    for cell in sorted(d.parents[1].glob("*/s*")):
+        then = recorded_task(cell)
+        if not then:
+            continue
+        total += 1
+        try:
+            check_same_system(cell, then, now, "")
+        except E2RError:
+            continue
+        same.append(f"{cell.parent.name}/{cell.name}")
+    return same, total
