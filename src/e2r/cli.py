@@ -178,6 +178,8 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     else:
         if args.random < 1:
             raise E2RError("--random N needs N >= 1")
+        if args.seed < 0:
+            raise E2RError(f"--seed must be a non-negative integer (the seed of --random), got {args.seed}")
         genomes = np.random.default_rng(args.seed).uniform(-1.0, 1.0, (args.random, task.genome_dim))
     genomes = task.controller.check(genomes)
     for i, g in enumerate(genomes):  # one line per rollout, printed as soon as it is done
@@ -279,11 +281,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.budget is not None:
             cfg.budget = args.budget
         resume = True
+        before = _checkpointed_rollouts(out)
     else:
         cfg = _run_config(args)
         stamp = _time.strftime("%Y%m%d-%H%M%S")
         out = Path(args.out) if args.out else Path("runs") / f"{stamp}_{cfg.algo}_{cfg.robot}_{cfg.object}_s{cfg.seed}"
         resume = False
+        before = None
     try:
         summary = run(cfg, out, resume=resume, force=args.force, progress=not args.no_progress,
                       executor=args.executor, workers=_workers(args), scheduler=args.scheduler,
@@ -291,8 +295,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as exc:
         print(f"e2r: {str(exc) or 'interrupted'}", file=sys.stderr)
         return 130
+    if before is not None and summary["rollouts"] == before:
+        print(f"e2r: note: {out} already holds {before} rollouts: a budget of {cfg.budget} leaves no generation to "
+              "run, so nothing was simulated (its output files were written again); pass a larger --budget to extend "
+              "it", file=sys.stderr)
     print(json.dumps({"out": str(out), **{k: summary[k] for k in ("rollouts", "successes", "first_success_rollout", "wall_s")}}))
     return 0
+
+
+def _checkpointed_rollouts(out: Path) -> int | None:
+    """Rollouts in the checkpoint of run ``out`` (None without a readable one: run() reports it)."""
+    from e2r.runs.storage import load_tree
+
+    try:
+        return int(load_tree(out / "checkpoint.npz")[1]["rollouts"])
+    except Exception:  # missing or damaged: e2r run --resume says so itself
+        return None
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:

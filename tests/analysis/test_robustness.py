@@ -73,6 +73,7 @@ def test_the_arm_noise_note_names_the_noisy_criteria_on_mujoco_only():
     """jsdr, mdr and the perturbed shake / open trials (after trial 0) carry the arm noise."""
     note = arm_noise_note("mujoco", {"osdr": 200, "jsdr": 200, "mdr": 100, "shake": 5, "open": 1})
     assert note.startswith("e2r: note: jsdr, mdr, shake add") and "--sim pybullet" in note and "\n" not in note
+    assert arm_noise_note("mujoco", {"mdr": 100}).startswith("e2r: note: mdr adds the authors' arm-target noise")
     assert arm_noise_note("pybullet", {"jsdr": 200, "mdr": 100}) is None
     assert arm_noise_note("mujoco", {"osdr": 200, "fdr": 50, "shake": 1, "open": 1}) is None
 

@@ -215,3 +215,12 @@ def test_cli_export_prints_one_json_line(claw_run, tmp_path, capsys):
                  "--no-progress"]) == 0
     res = json.loads(capsys.readouterr().out.strip())
     assert res["grasps"] == 1 and res["reproduced"] == 1 and res["format"] == "json"
+
+
+def test_an_empty_indices_range_and_a_bad_images_size_are_named(tmp_path, capsys):
+    with pytest.raises(E2RError, match="--indices range 3-1 is empty .*write 1-3"):
+        _parse_indices("3-1")
+    assert _parse_indices("2-2") == [2]
+    assert main(["export", str(tmp_path), "--format", "hdf5", "--out", str(tmp_path / "x.hdf5"), "--images", "84"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--images expects WIDTHxHEIGHT" in err and "--size" not in err, err

@@ -101,6 +101,7 @@ def test_compare_exits_non_zero_and_reports_failed_runs(tmp_path, capsys):
     assert "1 of 2 run(s) failed" in captured.err
     failed = json.loads((d / "failed.json").read_text())
     assert failed["exit"] == 2 and "not an .npz archive" in failed["reason"]
+    assert "run the same e2r compare command again" in failed["reason"] and "--force" not in failed["reason"]
     report = (out / "report.md").read_text()
     assert "## Missing runs" in report and "failed (exit 2)" in report and "not an .npz archive" in report
     assert "not run yet" not in report

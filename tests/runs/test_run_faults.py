@@ -263,3 +263,77 @@ def test_executor_that_cannot_start_leaves_nothing(tmp_path, capsys, monkeypatch
     for _ in range(2):  # the same command again gets the same line, not "already holds a run"
         one_line_error(capsys, argv, needle)
         assert not d.exists()
+
+
+# ------------------------------------------------------------------------------ messages (issue 32)
+
+
+def test_a_negative_seed_is_named(tmp_path, capsys):
+    one_line_error(capsys, ["run", "--seed", "-1", "--out", str(tmp_path / "r")],
+                   "seed must be a non-negative integer, got -1")
+    (tmp_path / "c.toml").write_text("seed = -3\n")
+    one_line_error(capsys, ["run", "--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "r")], "got -3")
+    one_line_error(capsys, ["rollout", "--random", "1", "--seed", "-1"], "--seed must be a non-negative integer")
+    one_line_error(capsys, ["robustness", str(tmp_path), "--seed", "-2"], "--seed must be a non-negative integer",
+                   "got -2")
+    assert not (tmp_path / "r").exists()
+
+
+def test_toml_errors_keep_the_line_number(tmp_path, capsys):
+    (tmp_path / "c.toml").write_text("seed = 1\nbudget = \n")
+    one_line_error(capsys, ["run", "--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "r")],
+                   "is not valid TOML", "line 2")
+
+
+def test_resume_of_a_folder_that_does_not_exist(tmp_path, capsys):
+    one_line_error(capsys, ["run", "--resume", str(tmp_path / "nonexist")], "nothing to resume",
+                   f"there is no folder {tmp_path / 'nonexist'}")
+
+
+def test_a_corrupt_repertoire_json_points_to_resume_which_repairs_it(tmp_path):
+    cfg = RunConfig(budget=48, params=SMALL)
+    d = tmp_path / "r"
+    run(cfg, d, progress=False, evaluate=toy_evaluate)
+    good = (d / "repertoire.json").read_bytes()
+    (d / "repertoire.json").write_text("{not json")
+    with pytest.raises(E2RError, match="repertoire.json is corrupt") as exc:
+        load_repertoire(d)
+    assert f"e2r run --resume {d}" in str(exc.value) and "--force" not in str(exc.value)
+    run(cfg, d, resume=True, progress=False, evaluate=toy_evaluate)
+    assert (d / "repertoire.json").read_bytes() == good
+
+
+def test_a_damaged_checkpoint_in_a_campaign_points_to_compare(tmp_path, monkeypatch):
+    from e2r.runs.run import CAMPAIGN_ENV
+
+    cfg = RunConfig(budget=24, params=SMALL)
+    run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    (tmp_path / "r" / "checkpoint.npz").write_text("damaged")
+    with pytest.raises(E2RError, match="move it away and use --force to start over"):
+        run(cfg, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
+    monkeypatch.setenv(CAMPAIGN_ENV, str(tmp_path))  # as e2r compare runs its cells
+    with pytest.raises(E2RError, match="run the same e2r compare command again") as exc:
+        run(cfg, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
+    assert "--force" not in str(exc.value)
+
+
+def test_resume_with_a_spent_budget_says_so(tmp_path, capsys):
+    d = tmp_path / "r"
+    run(RunConfig(budget=48, params=SMALL), d, progress=False, evaluate=toy_evaluate)
+    assert main(["run", "--resume", str(d), "--budget", "24", "--no-progress"]) == 0  # no rollout: no simulator
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["rollouts"] == 48
+    err = cap.err.strip()
+    assert err.count("\n") == 0 and f"{d} already holds 48 rollouts" in err and "a budget of 24" in err, err
+    assert "nothing was simulated" in err and "larger --budget" in err
+
+
+def test_a_run_without_success_says_no_success_in_its_log(tmp_path):
+    def never(genomes):
+        g = genomes.copy()
+        g[:, 1] = -1.0
+        return toy_evaluate(g)
+
+    run(RunConfig(budget=24, params=SMALL), tmp_path / "r", progress=False, evaluate=never, log_file=True)
+    last = (tmp_path / "r" / "run.log").read_text().strip().splitlines()[-1]
+    assert "finished: 24 rollouts, successes 0, no success," in last and "rollout none" not in last

@@ -346,7 +346,8 @@ def arm_noise_note(backend: str, trials: dict[str, int]) -> str | None:
     noisy = [c for c, n in trials.items() if drawn_as(c, int(n) - 1) in ARM_NOISE]  # the last trial: noisy if any is
     if not noisy:
         return None
-    return (f"e2r: note: {', '.join(noisy)} add the authors' arm-target noise, under which grasps are far more "
+    verb = "adds" if len(noisy) == 1 else "add"
+    return (f"e2r: note: {', '.join(noisy)} {verb} the authors' arm-target noise, under which grasps are far more "
             "fragile on MuJoCo (1/240 s steps) than on PyBullet (docs/robustness.md, 'Arm noise and the time "
             "step'); add --sim pybullet to score them on the reference simulator")
 
@@ -380,6 +381,8 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     from e2r.physics.task import make_task
 
     check_executor_args(executor, workers, chunk_size)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise E2RError(f"--seed must be a non-negative integer (the perturbations' seed), got {seed}")
     run_dir = Path(run_dir)
     crits = parse_criteria(criteria)
     if isinstance(trials, int) and not isinstance(trials, bool):

@@ -234,6 +234,8 @@ def _parse_indices(text: str) -> list[int]:
                 continue
             if "-" in part[1:]:
                 a, b = part.split("-", 1) if not part.startswith("-") else (part, None)
+                if int(b) < int(a):
+                    raise E2RError(f"--indices range {part} is empty (it ends before it starts); write {b}-{a}")
                 out.extend(range(int(a), int(b) + 1))
             else:
                 out.append(int(part))
@@ -280,7 +282,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from e2r.export.replay import _parse_size
 
     _set_assets(args.assets)
-    size = None if args.images is None else _parse_size(args.images)
+    size = None if args.images is None else _parse_size(args.images, "--images")
     if size is not None and not all(16 <= v <= 1024 for v in size):
         raise E2RError(f"--images must be 16..1024 pixels a side, got {args.images}")
     indices = None if args.indices is None else _parse_indices(args.indices)

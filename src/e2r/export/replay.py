@@ -271,12 +271,12 @@ def _replay_in(world, genome: np.ndarray, render: bool, gui: bool, every: int, s
 
 # ------------------------------------------------------------------------------------------------
 # command line (registered by e2r.cli)
-def _parse_size(text: str) -> tuple[int, int]:
+def _parse_size(text: str, option: str = "--size") -> tuple[int, int]:
     try:
         w, h = text.lower().split("x")
         return int(w), int(h)
     except ValueError:
-        raise E2RError(f"--size expects WIDTHxHEIGHT (e.g. 320x240), got {text!r}") from None
+        raise E2RError(f"{option} expects WIDTHxHEIGHT (e.g. 320x240), got {text!r}") from None
 
 
 def add_replay_parser(sub) -> None:

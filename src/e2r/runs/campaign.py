@@ -28,6 +28,7 @@ from pathlib import Path
 
 from e2r.errors import E2RError
 from e2r.runs.rundir import check_same_system, recorded_task
+from e2r.runs.run import CAMPAIGN_ENV
 from e2r.runs.storage import write_json
 
 log = logging.getLogger(__name__)
@@ -286,7 +287,7 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
                 # in a process group of its own: a Ctrl-C reaches this process only, which passes it on
                 # once (a run interrupted twice stops without its last generation)
                 proc = subprocess.Popen(run_command(c, d, robot, obj, algo, seed, state), stdout=subprocess.DEVNULL,
-                                        stderr=err, process_group=0)
+                                        stderr=err, process_group=0, env={**os.environ, CAMPAIGN_ENV: str(out)})
                 live.add(proc)
             try:
                 rc = proc.wait()

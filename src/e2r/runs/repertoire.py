@@ -152,7 +152,8 @@ def load_repertoire(run_dir: str | Path) -> Repertoire:
     except FileNotFoundError as exc:
         raise E2RError(f"no repertoire in {d} ({exc.filename} is missing)") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise E2RError(f"{d / 'repertoire.json'} is corrupt ({type(exc).__name__}); rerun the run with --force") from None
+        raise E2RError(f"{d / 'repertoire.json'} is corrupt ({type(exc).__name__}); resume the run (e2r run --resume "
+                       f"{d}) to write it again from its checkpoint") from None
     npz_path = d / "repertoire.npz"
     try:
         with np.load(npz_path, allow_pickle=False) as npz:

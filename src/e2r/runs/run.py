@@ -91,6 +91,8 @@ class RunConfig:
             raise E2RError(f"unknown hyper-parameter(s) {unknown} for {self.algo}; valid: {', '.join(sorted(known))}")
         for n, v in self.params.items():
             _check_param(n, v, known[n])
+        if self.seed < 0:
+            raise E2RError(f"seed must be a non-negative integer, got {self.seed}; e.g. --seed 0")
         if self.checkpoint_every < 1:
             raise E2RError(f"checkpoint_every must be >= 1 generation, got {self.checkpoint_every}")
         params = {**known, **self.params}
@@ -320,14 +322,34 @@ def prepare_dir(out: Path, resume: bool, force: bool) -> None:
         raise E2RError(f"cannot write the run directory {out} ({exc.strerror or exc}); choose another --out") from None
 
 
+CAMPAIGN_ENV = "E2R_CAMPAIGN"
+"""Set by ``e2r compare`` for the ``e2r run`` processes of its cells (the campaign directory): their
+advice then names what the campaign offers (``e2r compare`` has no ``--resume``)."""
+
+
+def start_over(out: Path, name: str) -> str:
+    """How to start run ``out`` over when its ``name`` is damaged: ``e2r run --force``, or in a
+    campaign (:data:`CAMPAIGN_ENV`) the same ``e2r compare`` command, which starts a cell without
+    a checkpoint or config.json over."""
+    if os.environ.get(CAMPAIGN_ENV):
+        return (f"move {out / name} away and run the same e2r compare command again: it starts this run over "
+                "(the campaign's other runs are kept)")
+    return "move it away and use --force to start over" if name == "checkpoint.npz" else "start a new run with --force"
+
+
 def load_run_config(out: Path) -> RunConfig:
+    if not out.exists():
+        raise E2RError(f"nothing to resume: there is no folder {out}; check the path (e2r run --resume DIR takes the "
+                       "run's own --out)")
+    if not out.is_dir():
+        raise E2RError(f"nothing to resume: {out} is a file, not a run directory")
     try:
         doc = json.loads((out / "config.json").read_text())
         return RunConfig(**doc["run"])
     except FileNotFoundError:
         raise E2RError(f"{out}/config.json is missing: {out} is not an e2r run directory") from None
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise E2RError(f"{out}/config.json is corrupt ({exc}); start a new run with --force") from None
+        raise E2RError(f"{out}/config.json is corrupt ({exc}); {start_over(out, 'config.json')}") from None
 
 
 def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, force: bool = False,
@@ -369,7 +391,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
         try:
             state, meta = load_tree(ckpt)
         except CorruptFileError as exc:
-            raise E2RError(f"{exc}; the checkpoint was left untouched: move it away and use --force to start over") from None
+            raise E2RError(f"{exc}; the checkpoint was left untouched: {start_over(out, 'checkpoint.npz')}") from None
         if meta.get("config_digest") != cfg.digest():
             raise E2RError(f"{ckpt} belongs to another configuration (digest {meta.get('config_digest')} != "
                            f"{cfg.digest()}); resume with the run's own config or start a new run in another DIR")
@@ -424,8 +446,8 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
         summary = _loop(cfg, out, task, algo, evaluate, ckpt, first_success, wall_before, progress, stop_after, pool,
                         streams=on_rollout is not None, resumed=resumed, described=described)
         fs = summary["first_success_rollout"]
-        log.info("finished: %d rollouts, successes %d, first success at rollout %s (0-based), %.1f s",
-                 summary["rollouts"], summary["successes"], "none" if fs is None else fs, summary["wall_s"])
+        log.info("finished: %d rollouts, successes %d, %s, %.1f s", summary["rollouts"], summary["successes"],
+                 "no success" if fs is None else f"first success at rollout {fs} (0-based)", summary["wall_s"])
         return summary
     except KeyboardInterrupt as exc:
         _closing(handler, logging.WARNING, f"stopped: {str(exc) or 'interrupted'}")
