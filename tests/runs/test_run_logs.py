@@ -57,3 +57,20 @@ def test_progress_bar_advances_per_rollout(tmp_path, monkeypatch):
     monkeypatch.setattr(run_mod, "_progress", lambda *a: Bar())
     run(RunConfig(budget=3, params={"mu": 3, "lambda_": 1}), tmp_path / "r", progress=True, executor="serial")
     assert updates == [1, 1, 1]  # one step per rollout of the initial population, not one of 3
+
+
+def test_progress_on_a_stderr_that_is_not_a_terminal_is_throttled(tmp_path, capsys):
+    """capsys's stderr is not a terminal: a 40-generation run writes its bar 3 times (144 bytes), not at
+    every generation (before: 84 updates, 7.2 kB; a 4,000-rollout run wrote 200 kB)."""
+    import time
+
+    from e2r.runs.run import RunConfig, run
+
+    def slow(genomes):
+        time.sleep(0.03)  # longer than tqdm's default 0.1 s between updates, over a few generations
+        return toy_evaluate(genomes)
+
+    run(RunConfig(budget=12 + 6 * 40, params={"mu": 12, "lambda_": 6}), tmp_path / "r", progress=True, evaluate=slow)
+    err = capsys.readouterr().err
+    updates = err.count("\r") + err.count("\n")
+    assert "252/252" in err and updates <= 4 and len(err.encode()) < 600, (updates, len(err.encode()))

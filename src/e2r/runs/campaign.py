@@ -213,8 +213,8 @@ def check_campaign_dir(c: Campaign, out: Path, force: bool = False) -> None:
                        and not (p.name.startswith("fig") and p.name.endswith(".png")))
         if names:
             raise E2RError(f"--out {out} is a non-empty folder that is not an e2r campaign (it holds "
-                           f"{_shown_names(names)}); choose a new or empty folder, or add --force to write the campaign "
-                           "into it (other files are kept)")
+                           f"{_shown_names(names)}); choose a new or empty folder, or add --force to write the "
+                           "campaign into it (other files are kept)")
     for robot, obj, algo, seed in c.cells():
         d = run_dir(out, robot, obj, algo, seed)
         name = f"{robot}/{obj}/{algo}/s{seed}"
@@ -265,9 +265,9 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
     log.info("campaign %s: %d runs finished, %d to run", out, done, len(todo))
     bar = None
     if progress:
-        from tqdm import tqdm
+        from e2r.runs.run import progress_bar
 
-        bar = tqdm(total=len(c.cells()), initial=done, unit="run", dynamic_ncols=True)
+        bar = progress_bar(len(c.cells()), done, "run")
     failed = 0
 
     failures: list[dict] = []
@@ -326,7 +326,7 @@ def run_campaign(c: Campaign, out: str | os.PathLike, jobs: int = 1, progress: b
                     log.info("run %s finished in %.0f s", name, wall)
                 if bar is not None:
                     bar.update(1)
-                    bar.set_postfix(failed=failed)
+                    bar.set_postfix(failed=failed, refresh=bar.e2r_tty)
         except KeyboardInterrupt:
             # a SIGINT sent to this process alone (kill -INT, a scheduler) reaches no run: pass it on,
             # so that each run checkpoints and stops as on Ctrl-C; the pool then waits for them

@@ -574,7 +574,8 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             if bar is not None:
                 if not kw:
                     bar.update(len(genomes))
-                bar.set_postfix(successes=len(algo.successes), gen=algo.generation)
+                bar.set_postfix(successes=len(algo.successes), gen=algo.generation,
+                                refresh=getattr(bar, "e2r_tty", True))
             if sig.caught is not None or (stop_after is not None and gens_here >= stop_after):
                 stopped = "signal" if sig.caught is not None else "stop_after"
                 break
@@ -631,9 +632,31 @@ def _truncate_metrics(path: Path, rollouts: int) -> None:
         tmp.write_text("".join(line + "\n" for line in keep))
 
 
-def _progress(total: int, done: int, successes: int):
+NON_TTY_INTERVAL = 30.0
+"""Seconds between two progress updates written to a stderr that is not a terminal (a log file, a
+pipe, a batch job's output): at most one line per half minute instead of one per update (tqdm's
+``\r`` updates pile up there: a 4,000-rollout run wrote 200 kB of them)."""
+
+
+def progress_bar(total: int, initial: int = 0, unit: str = "rollout", **kw):
+    """A tqdm bar on stderr, throttled to one update per :data:`NON_TTY_INTERVAL` when stderr is not a
+    terminal. ``bar.e2r_tty``: whether it is (pass ``refresh=bar.e2r_tty`` to ``set_postfix``, which
+    would otherwise write a line per call)."""
+    import sys
+
     from tqdm import tqdm
 
-    bar = tqdm(total=total, initial=done, unit="rollout", dynamic_ncols=True, smoothing=0.1)
-    bar.set_postfix(successes=successes)
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):  # closed or replaced by an object without isatty
+        tty = False
+    extra = {} if tty else {"mininterval": NON_TTY_INTERVAL, "maxinterval": NON_TTY_INTERVAL}
+    bar = tqdm(total=total, initial=initial, unit=unit, dynamic_ncols=True, **extra, **kw)
+    bar.e2r_tty = tty
+    return bar
+
+
+def _progress(total: int, done: int, successes: int):
+    bar = progress_bar(total, done, "rollout", smoothing=0.1)
+    bar.set_postfix(successes=successes, refresh=bar.e2r_tty)
     return bar
