@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,3 +130,15 @@ def test_run_takes_the_asset_folder(tmp_path):
     task = json.loads((tmp_path / "r" / "config.json").read_text())["task"]
     assert task["robot"]["name"] == "slow_baxter" and task["robot"]["gripper_max_velocity"] == 0.5
     assert task["object"]["root"].endswith("packs/objects/gelatin_box")
+
+
+def test_descriptions_name_both_backends():
+    import tomllib
+
+    import e2r
+    from e2r.cli import build_parser
+
+    root = Path(__file__).resolve().parents[1]
+    described = tomllib.loads((root / "pyproject.toml").read_text())["project"]["description"]
+    for text in (build_parser().description, e2r.__doc__, described):
+        assert "PyBullet or MuJoCo" in text, text

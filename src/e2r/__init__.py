@@ -1,6 +1,6 @@
-"""e2r: diverse open-loop grasping repertoires in PyBullet with E2R and its baselines.
+"""e2r: diverse open-loop grasping repertoires in PyBullet or MuJoCo with E2R and its baselines.
 
-Importing ``e2r`` does not import pybullet; the simulator is loaded when a task is first evaluated.
+Importing ``e2r`` imports neither simulator; a task's backend is loaded when it is first evaluated.
 """
 
 from __future__ import annotations

@@ -295,6 +295,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as exc:
         print(f"e2r: {str(exc) or 'interrupted'}", file=sys.stderr)
         return 130
+    if summary["successes"] == 0 and summary["finished"]:
+        sim = "" if cfg.sim == "pybullet" else f" --sim {cfg.sim}"
+        print(f"e2r: note: no successful grasp in {summary['rollouts']} rollouts; try a bigger budget (e2r run --resume "
+              f"{out} --budget N continues this run), another --seed, or look at single rollouts of the scene "
+              f"(e2r rollout --robot {cfg.robot} --object {cfg.object}{sim} --random 5)", file=sys.stderr)
     if before is not None and summary["rollouts"] == before:
         print(f"e2r: note: {out} already holds {before} rollouts: a budget of {cfg.budget} leaves no generation to "
               "run, so nothing was simulated (its output files were written again); pass a larger --budget to extend "
@@ -439,7 +444,7 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     from e2r.physics import BACKENDS
 
-    parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet (E2R).")
+    parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet or MuJoCo (E2R).")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)

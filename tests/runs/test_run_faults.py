@@ -337,3 +337,19 @@ def test_a_run_without_success_says_no_success_in_its_log(tmp_path):
     run(RunConfig(budget=24, params=SMALL), tmp_path / "r", progress=False, evaluate=never, log_file=True)
     last = (tmp_path / "r" / "run.log").read_text().strip().splitlines()[-1]
     assert "finished: 24 rollouts, successes 0, no success," in last and "rollout none" not in last
+
+
+def test_a_run_without_success_ends_with_a_hint(tmp_path, capsys):
+    def never(genomes):
+        g = genomes.copy()
+        g[:, 1] = -1.0  # toy_evaluate: no success
+        return toy_evaluate(g)
+
+    d = tmp_path / "r"
+    run(RunConfig(budget=24, params=SMALL), d, progress=False, evaluate=never)
+    assert main(["run", "--resume", str(d), "--no-progress"]) == 0  # its budget is spent: no simulator
+    err = capsys.readouterr().err.strip().splitlines()
+    hint = [line for line in err if "no successful grasp" in line]
+    assert len(hint) == 1 and hint[0].startswith("e2r: note: no successful grasp in 24 rollouts"), err
+    assert f"e2r run --resume {d} --budget N" in hint[0] and "--seed" in hint[0]
+    assert "e2r rollout --robot kuka_claw --object pb_mug --random 5" in hint[0]
