@@ -338,6 +338,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             params[k.strip()] = _parse_value(v.strip())
         if args.seeds < 1:
             raise E2RError("--seeds K needs K >= 1 (seeds 0..K-1)")
+        if args.jobs < 1:
+            raise E2RError(f"--jobs must be >= 1 run at once, got {args.jobs}")
+        if args.workers is not None and args.workers < 1:
+            raise E2RError(f"--workers must be >= 1, got {args.workers}")
         run_args = []
         if args.executor is not None:
             run_args += ["--executor", args.executor]

@@ -54,6 +54,11 @@ def test_compare_cli_bad_input(tmp_path, capsys):
     assert main(["compare", "--robots", "no_such_robot", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
     assert "no_such_robot" in capsys.readouterr().err
     assert main(["compare", "--seeds", "0", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
+    for flag, msg in (("--jobs", "--jobs must be >= 1 run at once, got 0"), ("--workers", "--workers must be >= 1")):
+        assert main(["compare", flag, "0", "--algos", "random", "--seeds", "1", "--budget", "4", "--set", "mu=4",
+                     "--set", "lambda_=4", "--out", str(tmp_path / "c"), "--no-progress", "--no-report"]) == 2
+        assert msg in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
     with pytest.raises(E2RError, match="unknown algorithm"):
         Campaign(robots=["kuka_claw"], objects=["pb_mug"], algos=["cma"], seeds=[0], budget=10)
     assert main(["compare", "--report-only", "--out", str(tmp_path / "none")]) == 2
