@@ -145,7 +145,7 @@ def test_mujoco_scores_on_mujoco_and_says_so_for_the_arm_noise(tmp_path, capsys)
     capsys.readouterr()
     robustness(d, criteria="osdr,jsdr", trials="3", seed=0)
     err = capsys.readouterr().err
-    assert err.count("e2r: note: jsdr add the authors' arm-target noise") == 1 and "--sim pybullet" in err
+    assert err.count("e2r: note: jsdr adds the authors' arm-target noise") == 1 and "--sim pybullet" in err
     scores = load_robustness(d)
     assert scores.meta["physics"]["backend"] == "mujoco"
     assert (scores["osdr_trials"] >= 0).all() and scores["osdr_k"][0] == 3  # measured 12 / 12 (docs/robustness.md)
