@@ -297,8 +297,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 130
     if summary["successes"] == 0 and summary["finished"]:
         sim = "" if cfg.sim == "pybullet" else f" --sim {cfg.sim}"
-        print(f"e2r: note: no successful grasp in {summary['rollouts']} rollouts; try a bigger budget (e2r run --resume "
-              f"{out} --budget N continues this run), another --seed, or look at single rollouts of the scene "
+        print(f"e2r: note: no successful grasp in {summary['rollouts']} rollouts; try a bigger budget (e2r run "
+              f"--resume {out} --budget N continues this run), another --seed, or look at single rollouts of the scene "
               f"(e2r rollout --robot {cfg.robot} --object {cfg.object}{sim} --random 5)", file=sys.stderr)
     if before is not None and summary["rollouts"] == before:
         print(f"e2r: note: {out} already holds {before} rollouts: a budget of {cfg.budget} leaves no generation to "
@@ -448,7 +448,8 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     from e2r.physics import BACKENDS
 
-    parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet or MuJoCo (E2R).")
+    parser = argparse.ArgumentParser(prog="e2r",
+                                     description="Diverse open-loop grasping repertoires in PyBullet or MuJoCo (E2R).")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -597,7 +598,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="minimum score (default 0.8; 0: diversity alone, no scores needed)")
     se.add_argument("--criterion", default="mdr", help="score used (default mdr)")
     se.add_argument("--out", required=True, metavar="SUBDIR", help="output run directory (relative: inside DIR)")
-    se.add_argument("--force", action="store_true", help="replace the selection already in --out, or write into a non-empty folder")
+    se.add_argument("--force", action="store_true",
+                    help="replace the selection already in --out, or write into a non-empty folder")
     se.set_defaults(func=_cmd_select)
     from e2r.export import add_export_parser
     from e2r.export.replay import add_replay_parser

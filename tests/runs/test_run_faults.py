@@ -226,6 +226,7 @@ def test_chunk_size_below_one_is_refused_and_nothing_is_left(tmp_path, capsys, s
         make_executor(None, "process", 2, chunk_size=int(size))
     with pytest.raises(E2RError, match="--chunk-size must be >= 1"):
         run(RunConfig(budget=24, params=SMALL), d, progress=False, chunk_size=int(size))
+    one_line_error(capsys, ["robustness", str(d), "--chunk-size", size], "--chunk-size must be >= 1")
     assert not d.exists()
 
 

@@ -551,9 +551,10 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             t_eval = time.perf_counter() - t_gen
             if len(outcomes) != len(genomes):  # never a finished run that simulated less than it counts
                 checkpoint(wall_before + time.perf_counter() - t_start)  # the generations before this one
+                gen = algo.generation + 1 if algo.n_evaluated else 0
                 raise E2RError(f"the executor returned {len(outcomes)} outcome(s) for the {len(genomes)} genomes of "
-                               f"generation {algo.generation + 1 if algo.n_evaluated else 0}: nothing of that generation was kept; the run is "
-                               f"checkpointed at {algo.n_evaluated} rollouts: resume it with e2r run --resume {out}")
+                               f"generation {gen}: nothing of that generation was kept; the run is checkpointed at "
+                               f"{algo.n_evaluated} rollouts: resume it with e2r run --resume {out}")
             info = algo.tell(genomes, outcomes)
             if first_success is None and len(algo.successes):
                 first_success = int(algo.successes.rollout_index.min())
