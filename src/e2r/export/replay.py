@@ -284,7 +284,9 @@ def add_replay_parser(sub) -> None:
     rp = sub.add_parser("replay", help="re-evaluate a stored success of a run and render it (GIF or GUI)",
                         description="Re-run success I of the repertoire in DIR, check that it still succeeds with "
                                     "the stored t_touch, and render it: --gif FILE (headless) or --gui (a window). "
-                                    "Prints one JSON line; exit status 0 when reproduced, 1 otherwise.")
+                                    "Prints one JSON line; exit status 0 when reproduced, 1 otherwise. A run recorded on another "
+                                    "simulated system (physics revision, backend version, assets) is refused (exit 2) "
+                                    "unless --anyway.")
     rp.add_argument("dir", metavar="DIR", help="run directory (with config.json and repertoire.npz)")
     rp.add_argument("--index", type=int, default=0, metavar="I", help="success to replay (0-based, default 0)")
     rp.add_argument("--gif", metavar="FILE", default=None, help="write an animated GIF of the replay (headless)")
