@@ -87,6 +87,10 @@ def _cmd_assets_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pieces(n: int) -> str:
+    return f"{n} convex piece{'' if n == 1 else 's'}"
+
+
 def _cmd_import_object(args: argparse.Namespace) -> int:
     from e2r.assets.mesh_import import import_object
 
@@ -94,7 +98,7 @@ def _cmd_import_object(args: argparse.Namespace) -> int:
                         force=args.force, decomposer=args.decomposer, max_pieces=args.max_pieces)
     sx, sy, sz = (100 * v for v in rep.size)
     err = f"; error vs the mesh: mean {rep.error.mean_mm:.2f} mm, max {rep.error.max_mm:.2f} mm" if rep.error else ""
-    print(f"wrote {rep.folder} ({rep.pieces} convex pieces, {sx:.1f} x {sy:.1f} x {sz:.1f} cm, centre of mass "
+    print(f"wrote {rep.folder} ({_pieces(rep.pieces)}, {sx:.1f} x {sy:.1f} x {sz:.1f} cm, centre of mass "
           f"{100 * rep.com_height:.1f} cm above its resting face{err}); use it with --assets {args.out} --object {args.name}")
     return 0
 
@@ -140,7 +144,7 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
         raise E2RError("--sectors, --z-cuts, --handle-segments and --handle-tolerance are options of --method cup")
     rep = decompose_pack(folder, args.max_pieces, threshold=args.threshold, seed=args.seed, method=args.method, cup=cup,
                          inertia_axes=args.inertia_axes)
-    print(f"wrote {folder}/collision.obj: {rep.pieces} convex pieces; error vs the visual mesh: mean "
+    print(f"wrote {folder}/collision.obj: {_pieces(rep.pieces)}; error vs the visual mesh: mean "
           f"{rep.error.mean_mm:.2f} mm, max {rep.error.max_mm:.2f} mm (recorded in {folder}/collision.toml)")
     return 0
 
@@ -174,6 +178,8 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     else:
         if args.random < 1:
             raise E2RError("--random N needs N >= 1")
+        if args.seed < 0:
+            raise E2RError(f"--seed must be a non-negative integer (the seed of --random), got {args.seed}")
         genomes = np.random.default_rng(args.seed).uniform(-1.0, 1.0, (args.random, task.genome_dim))
     genomes = task.controller.check(genomes)
     for i, g in enumerate(genomes):  # one line per rollout, printed as soon as it is done
@@ -275,11 +281,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.budget is not None:
             cfg.budget = args.budget
         resume = True
+        before = _checkpointed_rollouts(out)
     else:
         cfg = _run_config(args)
         stamp = _time.strftime("%Y%m%d-%H%M%S")
         out = Path(args.out) if args.out else Path("runs") / f"{stamp}_{cfg.algo}_{cfg.robot}_{cfg.object}_s{cfg.seed}"
         resume = False
+        before = None
     try:
         summary = run(cfg, out, resume=resume, force=args.force, progress=not args.no_progress,
                       executor=args.executor, workers=_workers(args), scheduler=args.scheduler,
@@ -287,8 +295,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as exc:
         print(f"e2r: {str(exc) or 'interrupted'}", file=sys.stderr)
         return 130
+    if summary["successes"] == 0 and summary["finished"]:
+        sim = "" if cfg.sim == "pybullet" else f" --sim {cfg.sim}"
+        print(f"e2r: note: no successful grasp in {summary['rollouts']} rollouts; try a bigger budget (e2r run "
+              f"--resume {out} --budget N continues this run), another --seed, or look at single rollouts of the scene "
+              f"(e2r rollout --robot {cfg.robot} --object {cfg.object}{sim} --random 5)", file=sys.stderr)
+    if before is not None and summary["rollouts"] == before:
+        print(f"e2r: note: {out} already holds {before} rollouts: a budget of {cfg.budget} leaves no generation to "
+              "run, so nothing was simulated (its output files were written again); pass a larger --budget to extend "
+              "it", file=sys.stderr)
     print(json.dumps({"out": str(out), **{k: summary[k] for k in ("rollouts", "successes", "first_success_rollout", "wall_s")}}))
     return 0
+
+
+def _checkpointed_rollouts(out: Path) -> int | None:
+    """Rollouts in the checkpoint of run ``out`` (None without a readable one: run() reports it)."""
+    from e2r.runs.storage import load_tree
+
+    try:
+        return int(load_tree(out / "checkpoint.npz")[1]["rollouts"])
+    except Exception:  # missing or damaged: e2r run --resume says so itself
+        return None
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -311,6 +338,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             params[k.strip()] = _parse_value(v.strip())
         if args.seeds < 1:
             raise E2RError("--seeds K needs K >= 1 (seeds 0..K-1)")
+        if args.jobs < 1:
+            raise E2RError(f"--jobs must be >= 1 run at once, got {args.jobs}")
+        if args.workers is not None and args.workers < 1:
+            raise E2RError(f"--workers must be >= 1, got {args.workers}")
         run_args = []
         if args.executor is not None:
             run_args += ["--executor", args.executor]
@@ -322,7 +353,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         _check_names(c.robots, c.objects)
         validate(c)
         try:
-            counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress)
+            counts = run_campaign(c, out, jobs=args.jobs, progress=not args.no_progress, force=args.force)
         except KeyboardInterrupt:
             print(f"e2r: interrupted; finished runs are kept and the others checkpointed: run the same command "
                   f"again to resume the campaign in {out}", file=sys.stderr)
@@ -431,7 +462,8 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     from e2r.physics import BACKENDS
 
-    parser = argparse.ArgumentParser(prog="e2r", description="Diverse open-loop grasping repertoires in PyBullet (E2R).")
+    parser = argparse.ArgumentParser(prog="e2r",
+                                     description="Diverse open-loop grasping repertoires in PyBullet or MuJoCo (E2R).")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -542,6 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--executor", choices=["serial", "process", "dask"], default=None, help="each run's executor")
     cp.add_argument("--workers", type=int, default=None,
                     help="each run's workers (default 1: --jobs runs at once keep the cores busy)")
+    cp.add_argument("--force", action="store_true",
+                    help="write the campaign into a non-empty folder that is not one, or run into run folders "
+                         "holding other files (those files are kept)")
     cp.add_argument("--report-only", action="store_true", help="only (re)write the report of DIR")
     cp.add_argument("--no-report", action="store_true", help="run, but do not write the report")
     cp.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -594,7 +629,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="minimum score (default 0.8; 0: diversity alone, no scores needed)")
     se.add_argument("--criterion", default="mdr", help="score used (default mdr)")
     se.add_argument("--out", required=True, metavar="SUBDIR", help="output run directory (relative: inside DIR)")
-    se.add_argument("--force", action="store_true", help="overwrite a non-selection directory")
+    se.add_argument("--force", action="store_true",
+                    help="replace the selection already in --out, or write into a non-empty folder")
     se.set_defaults(func=_cmd_select)
     from e2r.export import add_export_parser
     from e2r.export.replay import add_replay_parser

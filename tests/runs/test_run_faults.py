@@ -209,3 +209,148 @@ def test_full_disk_keeps_the_previous_checkpoint(small_mount):
     (small_mount / "filler").unlink()  # room again: the resume finishes and equals an uninterrupted run
     s = run(cfg, d, resume=True, progress=False, evaluate=toy_evaluate)
     assert s["finished"] and s["rollouts"] == 400
+
+
+# ------------------------------------------------------------------------------ executors (issue 32)
+
+
+@pytest.mark.parametrize("size", ["-1", "0"])
+def test_chunk_size_below_one_is_refused_and_nothing_is_left(tmp_path, capsys, size):
+    d = tmp_path / "r"
+    one_line_error(capsys, ["run", "--executor", "process", "--workers", "2", "--chunk-size", size, "--out", str(d),
+                            "--budget", "12", "--mu", "12"], f"--chunk-size must be >= 1 genome per work message, got {size}")
+    assert not d.exists()
+    from e2r.runs.executors import make_executor
+
+    with pytest.raises(E2RError, match="--chunk-size must be >= 1"):  # the Python API, before any task is touched
+        make_executor(None, "process", 2, chunk_size=int(size))
+    with pytest.raises(E2RError, match="--chunk-size must be >= 1"):
+        run(RunConfig(budget=24, params=SMALL), d, progress=False, chunk_size=int(size))
+    one_line_error(capsys, ["robustness", str(d), "--chunk-size", size], "--chunk-size must be >= 1")
+    assert not d.exists()
+
+
+def test_executor_returning_fewer_outcomes_is_an_error_not_a_finished_run(tmp_path):
+    d = tmp_path / "r"
+    calls = []
+
+    def short(genomes):  # the second generation loses its last genome
+        calls.append(len(genomes))
+        return toy_evaluate(genomes if len(calls) < 2 else genomes[:-1])
+
+    with pytest.raises(E2RError, match="returned 5 outcome\\(s\\) for the 6 genomes of generation 1") as exc:
+        run(RunConfig(budget=48, params=SMALL), d, progress=False, evaluate=short)
+    assert f"--resume {d}" in str(exc.value)
+    assert not (d / "summary.json").exists()
+    _, meta = load_tree(d / "checkpoint.npz")  # generation 0 is kept
+    assert meta["rollouts"] == 12
+    s = run(RunConfig(budget=48, params=SMALL), d, resume=True, progress=False, evaluate=toy_evaluate)
+    assert s["finished"] and s["rollouts"] == 48
+
+
+@pytest.mark.parametrize("how", ["no_dask", "bad_scheduler"])
+def test_executor_that_cannot_start_leaves_nothing(tmp_path, capsys, monkeypatch, how):
+    d = tmp_path / "r"
+    argv = ["run", "--out", str(d), "--budget", "12", "--mu", "12", "--no-progress"]
+    if how == "no_dask":
+        for mod in ("dask", "dask.distributed"):
+            monkeypatch.setitem(sys.modules, mod, None)  # as when the dask extra is not installed
+        argv += ["--executor", "dask", "--workers", "2"]
+        needle = "pip install 'e2r[dask]'"
+    else:
+        pytest.importorskip("dask.distributed")
+        argv += ["--scheduler", "nonsense://127.0.0.1:1"]
+        needle = "is not a Dask scheduler address"
+    for _ in range(2):  # the same command again gets the same line, not "already holds a run"
+        one_line_error(capsys, argv, needle)
+        assert not d.exists()
+
+
+# ------------------------------------------------------------------------------ messages (issue 32)
+
+
+def test_a_negative_seed_is_named(tmp_path, capsys):
+    one_line_error(capsys, ["run", "--seed", "-1", "--out", str(tmp_path / "r")],
+                   "seed must be a non-negative integer, got -1")
+    (tmp_path / "c.toml").write_text("seed = -3\n")
+    one_line_error(capsys, ["run", "--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "r")], "got -3")
+    one_line_error(capsys, ["rollout", "--random", "1", "--seed", "-1"], "--seed must be a non-negative integer")
+    one_line_error(capsys, ["robustness", str(tmp_path), "--seed", "-2"], "--seed must be a non-negative integer",
+                   "got -2")
+    assert not (tmp_path / "r").exists()
+
+
+def test_toml_errors_keep_the_line_number(tmp_path, capsys):
+    (tmp_path / "c.toml").write_text("seed = 1\nbudget = \n")
+    one_line_error(capsys, ["run", "--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "r")],
+                   "is not valid TOML", "line 2")
+
+
+def test_resume_of_a_folder_that_does_not_exist(tmp_path, capsys):
+    one_line_error(capsys, ["run", "--resume", str(tmp_path / "nonexist")], "nothing to resume",
+                   f"there is no folder {tmp_path / 'nonexist'}")
+
+
+def test_a_corrupt_repertoire_json_points_to_resume_which_repairs_it(tmp_path):
+    cfg = RunConfig(budget=48, params=SMALL)
+    d = tmp_path / "r"
+    run(cfg, d, progress=False, evaluate=toy_evaluate)
+    good = (d / "repertoire.json").read_bytes()
+    (d / "repertoire.json").write_text("{not json")
+    with pytest.raises(E2RError, match="repertoire.json is corrupt") as exc:
+        load_repertoire(d)
+    assert f"e2r run --resume {d}" in str(exc.value) and "--force" not in str(exc.value)
+    run(cfg, d, resume=True, progress=False, evaluate=toy_evaluate)
+    assert (d / "repertoire.json").read_bytes() == good
+
+
+def test_a_damaged_checkpoint_in_a_campaign_points_to_compare(tmp_path, monkeypatch):
+    from e2r.runs.run import CAMPAIGN_ENV
+
+    cfg = RunConfig(budget=24, params=SMALL)
+    run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    (tmp_path / "r" / "checkpoint.npz").write_text("damaged")
+    with pytest.raises(E2RError, match="move it away and use --force to start over"):
+        run(cfg, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
+    monkeypatch.setenv(CAMPAIGN_ENV, str(tmp_path))  # as e2r compare runs its cells
+    with pytest.raises(E2RError, match="run the same e2r compare command again") as exc:
+        run(cfg, tmp_path / "r", resume=True, progress=False, evaluate=toy_evaluate)
+    assert "--force" not in str(exc.value)
+
+
+def test_resume_with_a_spent_budget_says_so(tmp_path, capsys):
+    d = tmp_path / "r"
+    run(RunConfig(budget=48, params=SMALL), d, progress=False, evaluate=toy_evaluate)
+    assert main(["run", "--resume", str(d), "--budget", "24", "--no-progress"]) == 0  # no rollout: no simulator
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["rollouts"] == 48
+    err = cap.err.strip()
+    assert err.count("\n") == 0 and f"{d} already holds 48 rollouts" in err and "a budget of 24" in err, err
+    assert "nothing was simulated" in err and "larger --budget" in err
+
+
+def test_a_run_without_success_says_no_success_in_its_log(tmp_path):
+    def never(genomes):
+        g = genomes.copy()
+        g[:, 1] = -1.0
+        return toy_evaluate(g)
+
+    run(RunConfig(budget=24, params=SMALL), tmp_path / "r", progress=False, evaluate=never, log_file=True)
+    last = (tmp_path / "r" / "run.log").read_text().strip().splitlines()[-1]
+    assert "finished: 24 rollouts, successes 0, no success," in last and "rollout none" not in last
+
+
+def test_a_run_without_success_ends_with_a_hint(tmp_path, capsys):
+    def never(genomes):
+        g = genomes.copy()
+        g[:, 1] = -1.0  # toy_evaluate: no success
+        return toy_evaluate(g)
+
+    d = tmp_path / "r"
+    run(RunConfig(budget=24, params=SMALL), d, progress=False, evaluate=never)
+    assert main(["run", "--resume", str(d), "--no-progress"]) == 0  # its budget is spent: no simulator
+    err = capsys.readouterr().err.strip().splitlines()
+    hint = [line for line in err if "no successful grasp" in line]
+    assert len(hint) == 1 and hint[0].startswith("e2r: note: no successful grasp in 24 rollouts"), err
+    assert f"e2r run --resume {d} --budget N" in hint[0] and "--seed" in hint[0]
+    assert "e2r rollout --robot kuka_claw --object pb_mug --random 5" in hint[0]

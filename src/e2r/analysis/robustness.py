@@ -347,7 +347,8 @@ def arm_noise_note(backend: str, trials: dict[str, int]) -> str | None:
     noisy = [c for c, n in trials.items() if drawn_as(c, int(n) - 1) in ARM_NOISE]  # the last trial: noisy if any is
     if not noisy:
         return None
-    return (f"e2r: note: {', '.join(noisy)} add the authors' arm-target noise, under which grasps are far more "
+    verb = "adds" if len(noisy) == 1 else "add"
+    return (f"e2r: note: {', '.join(noisy)} {verb} the authors' arm-target noise, under which grasps are far more "
             "fragile on MuJoCo (1/240 s steps) than on PyBullet (docs/robustness.md, 'Arm noise and the time "
             "step'); add --sim pybullet to score them on the reference simulator")
 
@@ -376,10 +377,13 @@ def robustness(run_dir: str | Path, criteria: list[str] | str | None = None, tri
     scores of different backends or physics versions are never mixed in one file. Returns the JSON
     summary.
     """
-    from e2r.runs.executors import make_executor
+    from e2r.runs.executors import check_executor_args, make_executor
     from e2r.runs.repertoire import load_repertoire
     from e2r.physics.task import make_task
 
+    check_executor_args(executor, workers, chunk_size)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise E2RError(f"--seed must be a non-negative integer (the perturbations' seed), got {seed}")
     run_dir = Path(run_dir)
     crits = parse_criteria(criteria)
     if isinstance(trials, int) and not isinstance(trials, bool):
@@ -528,6 +532,11 @@ def farthest_point_sampling(x: np.ndarray, k: int, first: int = 0) -> np.ndarray
     return np.asarray(picked, np.int64)
 
 
+SELECTION_FILES = ("repertoire.npz", "repertoire.json", "config.json", "summary.json", "robustness.npz",
+                   "robustness.json", "selection.json")
+"""What :func:`select` writes into its ``--out``."""
+
+
 def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float | None = ROBUST,
            criterion: str = "mdr", force: bool = False) -> dict:
     """The ``k`` most diverse grasps among those scoring >= ``min_robustness`` on ``criterion``
@@ -575,8 +584,20 @@ def select(run_dir: str | Path, k: int, out: str | Path, min_robustness: float |
     dest = Path(out)
     if not dest.is_absolute():
         dest = src / dest
-    if dest.exists() and any(dest.iterdir()) and not (dest / "selection.json").exists() and not force:
-        raise E2RError(f"{dest} exists and is not an e2r selection; pick another --out or pass --force")
+    if dest.resolve() == src.resolve():
+        raise E2RError(f"--out {out} is the run {src} itself: its repertoire would be replaced by the selection; "
+                       "pick another --out (a relative one goes inside the run)")
+    if dest.exists() and not dest.is_dir():
+        raise E2RError(f"--out {dest} exists and is not a directory; pick another --out")
+    if dest.is_dir() and any(dest.iterdir()):
+        if (dest / "selection.json").exists():
+            if not force:
+                raise E2RError(f"{dest} already holds a selection; pass --force to replace it, or pick another --out")
+            for name in SELECTION_FILES:  # replaced as a whole: no score file of the old selection stays
+                (dest / name).unlink(missing_ok=True)
+        elif not force:
+            raise E2RError(f"{dest} is a non-empty folder that is not an e2r selection; pick another --out, or pass "
+                           "--force to write the selection into it (other files are kept)")
     dest.mkdir(parents=True, exist_ok=True)
     save_arrays(dest, subset_arrays(rep.arrays, picked), {**rep.meta, "selected_from": str(src.resolve()),
                                                            "source_rows": draw_keys(rep)[picked].tolist()})

@@ -91,6 +91,8 @@ class RunConfig:
             raise E2RError(f"unknown hyper-parameter(s) {unknown} for {self.algo}; valid: {', '.join(sorted(known))}")
         for n, v in self.params.items():
             _check_param(n, v, known[n])
+        if self.seed < 0:
+            raise E2RError(f"seed must be a non-negative integer, got {self.seed}; e.g. --seed 0")
         if self.checkpoint_every < 1:
             raise E2RError(f"checkpoint_every must be >= 1 generation, got {self.checkpoint_every}")
         params = {**known, **self.params}
@@ -320,14 +322,34 @@ def prepare_dir(out: Path, resume: bool, force: bool) -> None:
         raise E2RError(f"cannot write the run directory {out} ({exc.strerror or exc}); choose another --out") from None
 
 
+CAMPAIGN_ENV = "E2R_CAMPAIGN"
+"""Set by ``e2r compare`` for the ``e2r run`` processes of its cells (the campaign directory): their
+advice then names what the campaign offers (``e2r compare`` has no ``--resume``)."""
+
+
+def start_over(out: Path, name: str) -> str:
+    """How to start run ``out`` over when its ``name`` is damaged: ``e2r run --force``, or in a
+    campaign (:data:`CAMPAIGN_ENV`) the same ``e2r compare`` command, which starts a cell without
+    a checkpoint or config.json over."""
+    if os.environ.get(CAMPAIGN_ENV):
+        return (f"move {out / name} away and run the same e2r compare command again: it starts this run over "
+                "(the campaign's other runs are kept)")
+    return "move it away and use --force to start over" if name == "checkpoint.npz" else "start a new run with --force"
+
+
 def load_run_config(out: Path) -> RunConfig:
+    if not out.exists():
+        raise E2RError(f"nothing to resume: there is no folder {out}; check the path (e2r run --resume DIR takes the "
+                       "run's own --out)")
+    if not out.is_dir():
+        raise E2RError(f"nothing to resume: {out} is a file, not a run directory")
     try:
         doc = json.loads((out / "config.json").read_text())
         return RunConfig(**doc["run"])
     except FileNotFoundError:
         raise E2RError(f"{out}/config.json is missing: {out} is not an e2r run directory") from None
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise E2RError(f"{out}/config.json is corrupt ({exc}); start a new run with --force") from None
+        raise E2RError(f"{out}/config.json is corrupt ({exc}); {start_over(out, 'config.json')}") from None
 
 
 def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, force: bool = False,
@@ -349,8 +371,11 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     """
     from e2r.physics.task import make_task
 
+    from e2r.runs.executors import check_executor_args, make_executor
+
     out = Path(out_dir)
     check_dir(out, resume, force)
+    check_executor_args(executor, workers, chunk_size)
     cfg = cfg.resolved()
     task = make_task(cfg.robot, cfg.object, sim=cfg.sim)
     described = None  # task.describe(), computed once: it hashes every model file
@@ -366,7 +391,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
         try:
             state, meta = load_tree(ckpt)
         except CorruptFileError as exc:
-            raise E2RError(f"{exc}; the checkpoint was left untouched: move it away and use --force to start over") from None
+            raise E2RError(f"{exc}; the checkpoint was left untouched: {start_over(out, 'checkpoint.npz')}") from None
         if meta.get("config_digest") != cfg.digest():
             raise E2RError(f"{ckpt} belongs to another configuration (digest {meta.get('config_digest')} != "
                            f"{cfg.digest()}); resume with the run's own config or start a new run in another DIR")
@@ -380,9 +405,17 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     if cfg.init_genomes is not None:  # read and checked before anything is written
         copy = out / INIT_GENOMES_FILE
         seeds = load_init_genomes(copy if resume and copy.exists() else cfg.init_genomes, task.genome_dim)
-    prepare_dir(out, resume, force)
-    handler = _file_log(out) if log_file else None
     pool = None
+    if evaluate is None:  # started before anything is written: an executor that cannot start leaves nothing
+        kw = {} if dashboard is None else {"dashboard": dashboard}
+        pool = make_executor(task, executor, workers, scheduler, chunk_size, **kw)
+    try:
+        prepare_dir(out, resume, force)
+    except BaseException:
+        if pool is not None:
+            pool.close()
+        raise
+    handler = _file_log(out) if log_file else None
     try:
         with _io_errors(out, algo if resumed else None):
             if resumed:
@@ -406,19 +439,15 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
             write_json(out / "config.json", {"run": cfg.to_dict(), "digest": cfg.digest(), "task": described,
                                              **init_doc})
         on_rollout = None
-        if evaluate is None:
-            from e2r.runs.executors import make_executor
-
-            kw = {} if dashboard is None else {"dashboard": dashboard}
-            pool = make_executor(task, executor, workers, scheduler, chunk_size, **kw)
+        if pool is not None:
             evaluate = pool.evaluate
             on_rollout = True
             log.info("executor %s with %d worker(s)", pool.name, pool.workers)
         summary = _loop(cfg, out, task, algo, evaluate, ckpt, first_success, wall_before, progress, stop_after, pool,
                         streams=on_rollout is not None, resumed=resumed, described=described)
         fs = summary["first_success_rollout"]
-        log.info("finished: %d rollouts, successes %d, first success at rollout %s (0-based), %.1f s",
-                 summary["rollouts"], summary["successes"], "none" if fs is None else fs, summary["wall_s"])
+        log.info("finished: %d rollouts, successes %d, %s, %.1f s", summary["rollouts"], summary["successes"],
+                 "no success" if fs is None else f"first success at rollout {fs} (0-based)", summary["wall_s"])
         return summary
     except KeyboardInterrupt as exc:
         _closing(handler, logging.WARNING, f"stopped: {str(exc) or 'interrupted'}")
@@ -515,10 +544,17 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
               f"e2r run --resume {out}")
     with io, _Signals(second) as sig, open(out / "metrics.jsonl", "a") as metrics:
         while algo.n_evaluated + algo.next_batch_size <= cfg.budget:
-            genomes = algo.ask()
+            pending = algo.pending_genomes  # asked before a checkpoint, not yet told: evaluated first
+            genomes = algo.ask() if pending is None else pending
             t_gen = time.perf_counter()
             outcomes = evaluate(genomes, **kw)
             t_eval = time.perf_counter() - t_gen
+            if len(outcomes) != len(genomes):  # never a finished run that simulated less than it counts
+                checkpoint(wall_before + time.perf_counter() - t_start)  # the generations before this one
+                gen = algo.generation + 1 if algo.n_evaluated else 0
+                raise E2RError(f"the executor returned {len(outcomes)} outcome(s) for the {len(genomes)} genomes of "
+                               f"generation {gen}: nothing of that generation was kept; the run is checkpointed at "
+                               f"{algo.n_evaluated} rollouts: resume it with e2r run --resume {out}")
             info = algo.tell(genomes, outcomes)
             if first_success is None and len(algo.successes):
                 first_success = int(algo.successes.rollout_index.min())
@@ -539,7 +575,8 @@ def _loop(cfg: RunConfig, out: Path, task, algo, evaluate, ckpt: Path, first_suc
             if bar is not None:
                 if not kw:
                     bar.update(len(genomes))
-                bar.set_postfix(successes=len(algo.successes), gen=algo.generation)
+                bar.set_postfix(successes=len(algo.successes), gen=algo.generation,
+                                refresh=getattr(bar, "e2r_tty", True))
             if sig.caught is not None or (stop_after is not None and gens_here >= stop_after):
                 stopped = "signal" if sig.caught is not None else "stop_after"
                 break
@@ -597,9 +634,31 @@ def _truncate_metrics(path: Path, rollouts: int) -> None:
         tmp.write_text("".join(line + "\n" for line in keep))
 
 
-def _progress(total: int, done: int, successes: int):
+NON_TTY_INTERVAL = 30.0
+"""Seconds between two progress updates written to a stderr that is not a terminal (a log file, a
+pipe, a batch job's output): at most one line per half minute instead of one per update (tqdm's
+``\r`` updates pile up there: a 4,000-rollout run wrote 200 kB of them)."""
+
+
+def progress_bar(total: int, initial: int = 0, unit: str = "rollout", **kw):
+    """A tqdm bar on stderr, throttled to one update per :data:`NON_TTY_INTERVAL` when stderr is not a
+    terminal. ``bar.e2r_tty``: whether it is (pass ``refresh=bar.e2r_tty`` to ``set_postfix``, which
+    would otherwise write a line per call)."""
+    import sys
+
     from tqdm import tqdm
 
-    bar = tqdm(total=total, initial=done, unit="rollout", dynamic_ncols=True, smoothing=0.1)
-    bar.set_postfix(successes=successes)
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):  # closed or replaced by an object without isatty
+        tty = False
+    extra = {} if tty else {"mininterval": NON_TTY_INTERVAL, "maxinterval": NON_TTY_INTERVAL}
+    bar = tqdm(total=total, initial=initial, unit=unit, dynamic_ncols=True, **extra, **kw)
+    bar.e2r_tty = tty
+    return bar
+
+
+def _progress(total: int, done: int, successes: int):
+    bar = progress_bar(total, done, "rollout", smoothing=0.1)
+    bar.set_postfix(successes=successes, refresh=bar.e2r_tty)
     return bar
