@@ -7,7 +7,8 @@ import pytest
 
 from e2r.core.archive import ArrayStore, SuccessArchive
 from e2r.core.operators import explore_refine_sigmas, gaussian_mutation, uniform_genomes
-from e2r.core.selection import most_novel, multi_bc_select, refill, sample_indices
+from e2r.core.selection import (most_novel, multi_bc_select, multi_bc_tournament, refill,
+                                sample_indices)
 from e2r.outcome import apply_eligibility, empty_outcomes
 
 
@@ -97,6 +98,57 @@ def test_multi_bc_select_skips_candidates_taken_on_another_descriptor():
     r = ScriptedRng([0, 0, 0])
     assert multi_bc_select({"a": a, "c": c}, 3, r).tolist() == [0, 1, 2]
     assert r.asked == [2, 1, 1]  # c's only candidate was taken on a: c drops out of the draw
+
+
+class ScriptedTournamentRng(ScriptedRng):
+    """Also scripts ``choice(n, size, replace)`` (the tournament entrants and the fill): returns the
+    next scripted index list and records ``(n, size, replace)``."""
+
+    def __init__(self, draws, choices):
+        super().__init__(draws)
+        self.choices, self.chosen = list(choices), []
+
+    def choice(self, n, size, replace):
+        self.chosen.append((n, size, replace))
+        c = np.asarray(self.choices.pop(0))
+        assert len(c) == size and (replace or len(set(c.tolist())) == size) and (c < n).all()
+        return c
+
+
+def test_multi_bc_tournament_by_hand():
+    """qd_grasp's variant: 6 rows, a = [5, 1, -, 3, -, -], b = [-, 4, -, -, 6, -] (rows 2 and 5
+    eligible on nothing), ratio 0.34: tournaments of int(0.34 * 6) = 2 distinct rows.
+    T1 {0, 3}: only a is live (1 draw among 1), a's best is row 0 (5 > 3).
+    T2 {1, 4}: a and b live, draw 1 = b: row 4 (6 > 4).
+    T3 {2, 5}: nobody eligible: skipped, no descriptor drawn.
+    T4 {0, 1}: draw 0 = a: row 0 again (put-back: it won T1 too), 5 > 1.
+    One pick short: filled by a uniform sample of the whole pool, here row 2 (an ineligible row:
+    qd_grasp's random.sample does not look), not a copy of a winner."""
+    a = np.array([5.0, 1.0, np.nan, 3.0, np.nan, np.nan])
+    b = np.array([np.nan, 4.0, np.nan, np.nan, 6.0, np.nan])
+    r = ScriptedTournamentRng([0, 1, 0], [[0, 3], [1, 4], [2, 5], [0, 1], [2]])
+    assert multi_bc_tournament({"a": a, "b": b}, 4, 0.34, r).tolist() == [0, 4, 0, 2]
+    assert r.asked == [1, 2, 2]  # live descriptors per tournament (T3 drew none)
+    assert r.chosen == [(6, 2, False)] * 4 + [(6, 1, False)]
+    # ties go to the first entrant in draw order: rows 3 and 0 both 5 on a
+    a2 = np.array([5.0, 1.0, np.nan, 5.0, np.nan, np.nan])
+    r = ScriptedTournamentRng([0], [[3, 0]])
+    assert multi_bc_tournament({"a": a2}, 1, 0.34, r).tolist() == [3]
+    # a tournament size rounds down, at least 1 entrant; ratio 1.0 is the whole pool
+    r = ScriptedTournamentRng([0], [[1]])
+    assert multi_bc_tournament({"a": a}, 1, 0.1, r).tolist() == [1]
+
+
+def test_multi_bc_tournament_statistics():
+    """With a real generator: every tournament has int(0.15 * 150) = 22 entrants, so the pool's
+    most novel row wins about 100 * 22 / 150 ~ 14.7 of 100 tournaments (put-back: many times), where
+    the paper's multiBCSel takes each row at most once."""
+    g = rng(9)
+    nov = g.random(150)
+    wins = [int(np.sum(multi_bc_tournament({"a": nov}, 100, 0.15, np.random.default_rng(s)) == np.argmax(nov)))
+            for s in range(40)]
+    assert 12.0 < np.mean(wins) < 17.5
+    assert np.sum(multi_bc_select({"a": nov}, 100, g) == np.argmax(nov)) == 1
 
 
 def test_multi_bc_select_deterministic_given_rng():

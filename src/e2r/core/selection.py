@@ -88,3 +88,40 @@ def multi_bc_select(novelty: Mapping[str, np.ndarray], n: int, rng: np.random.Ge
         taken[i] = True
         picks.append(i)
     return np.asarray(picks, dtype=np.int64)
+
+
+def multi_bc_tournament(novelty: Mapping[str, np.ndarray], n: int, ratio: float, rng: np.random.Generator) -> np.ndarray:
+    """qd_grasp's multiBCSel (``utils/evo_tools.py:select_n_multi_bd_tournsize`` with a
+    ``tournsize_ratio`` and ``putback=True``): the authors' variant of :func:`multi_bc_select`.
+
+    ``n`` tournaments, each of ``max(1, int(ratio * N))`` distinct pool indices drawn uniformly
+    (with put-back between tournaments: an individual may win several); in each, a descriptor is
+    drawn uniformly among those with at least one eligible (non-NaN) entrant, and the entrant most
+    novel on it wins (the first in draw order on ties). A tournament without any eligible entrant is
+    skipped. The shortfall is then filled with a uniform sample, without replacement, of the whole
+    pool (qd_grasp's ``random.sample``; invalid individuals included), not with copies.
+    Returns (n,) int64 pool indices (winners in tournament order, then the fill).
+    """
+    names = list(novelty)
+    if not names or n <= 0:
+        return np.zeros(0, np.int64)
+    nov = np.stack([np.asarray(novelty[name], np.float64) for name in names])  # (n_bd, N)
+    size = nov.shape[1]
+    if size < 1:
+        raise ValueError("cannot select from an empty pool")
+    t = min(size, max(1, int(ratio * size)))
+    picks: list[int] = []
+    for _ in range(n):
+        entrants = rng.choice(size, size=t, replace=False)
+        ok = ~np.isnan(nov[:, entrants])  # (n_bd, t)
+        live = np.nonzero(ok.any(axis=1))[0]
+        if not len(live):
+            continue
+        j = int(live[int(rng.integers(len(live)))])
+        cand = entrants[ok[j]]
+        picks.append(int(cand[int(np.argmax(nov[j, cand]))]))
+    missing = n - len(picks)
+    if missing:
+        fill = rng.choice(size, size=missing, replace=missing > size)
+        picks.extend(int(i) for i in fill)
+    return np.asarray(picks, dtype=np.int64)
