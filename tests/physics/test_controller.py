@@ -135,3 +135,16 @@ def test_primitive_gene_is_appended_after_the_closure_gene():
         ctl.check(np.zeros((1, 10)))
     plain = WaypointController(LO, HI, Q0, episode_steps=100, closing_steps=10)
     assert plain.genome_dim == 10 and plain.primitive(np.zeros(10)) == -1 and plain.plan(np.zeros(10)).primitive == -1
+
+
+def test_half_way_step_is_the_papers_T_over_2_by_default():
+    """b4, b5 are recorded at control step int(T * half_way): T // 2 by default (the paper's T/2);
+    qd_grasp's T/4 with half_way = 0.25. kuka_claw: T = 500 -> 250 and 125; T = 7 -> 3 and 1."""
+    assert KUKA_CLAW.episode_steps == 500
+    assert controller_for(KUKA_CLAW, SimConfig()).half_step == 250
+    assert controller_for(KUKA_CLAW, SimConfig(half_way=0.25)).half_step == 125
+    small = WaypointController(np.zeros(2), np.ones(2), np.zeros(2), 7, 1)
+    assert small.half_step == 3 and WaypointController(np.zeros(2), np.ones(2), np.zeros(2), 7, 1, half_way=0.25).half_step == 1
+    with pytest.raises(ValueError, match="half_way"):
+        controller_for(KUKA_CLAW, SimConfig(half_way=1.0))
+

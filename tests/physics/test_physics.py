@@ -164,3 +164,28 @@ def test_bit_identical_in_a_fresh_process(claw_task, claw_genomes, tmp_path):
         np.testing.assert_array_equal(there["t"], here.t_touch)
         np.testing.assert_array_equal(there["s"], here.success)
         np.testing.assert_array_equal(there["p"], here.ee_path)
+
+
+def test_half_way_moves_only_b4_b5_in_a_rollout(claw_task, claw_genomes):
+    """A stored success rolled out with half_way = 0.25: b4, b5 are the end-effector pose read by
+    the per-step hook at step T/4 = 125 of the default world's rollout (an independent read-out,
+    not the recording code); everything else is the default rollout's, bit for bit."""
+    from e2r import make_task
+    from e2r.assets.specs import SimConfig
+    from e2r.outcome import canonical_quaternion
+
+    g = claw_genomes["success"][0]
+    seen = {}
+    world = claw_task.world
+    default = world.rollout_one(g, on_step=lambda t: seen.__setitem__(t, world.ee_pose()) if t in (125, 250) else None)
+    quarter_task = make_task("kuka_claw", "pb_mug", sim=SimConfig(half_way=0.25), backend="pybullet")
+    try:
+        quarter = quarter_task.world.rollout_one(g)
+    finally:
+        quarter_task.close()
+    np.testing.assert_array_equal(default.b4[0], seen[250][0])
+    np.testing.assert_array_equal(quarter.b4[0], seen[125][0])
+    np.testing.assert_array_equal(quarter.b5[0], canonical_quaternion(np.asarray(seen[125][1])))
+    assert not np.allclose(quarter.b4[0], default.b4[0])
+    for name in ("valid", "success", "touched", "t_touch", "t_close", "b1", "b2", "b3", "contact_point", "lift"):
+        np.testing.assert_array_equal(getattr(quarter, name), getattr(default, name), err_msg=name)

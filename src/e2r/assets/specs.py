@@ -48,6 +48,9 @@ class SimConfig:
     """Seconds simulated once per process so that the object comes to rest before the state is saved."""
     rest_speed: float = 5e-3
     """m/s: the object must be slower than this at the end of settling, or the scene is refused."""
+    half_way: float = 0.5
+    """Fraction of the episode at which the approach descriptors b4, b5 are recorded: control step
+    ``int(T * half_way)``. 0.5 is the paper's T/2; qd_grasp records T/4 (``--set half_way=0.25``)."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -282,7 +282,7 @@ class PhysicsWorld(ABC):
         the bare-stepping benchmark); ``on_step`` is the per-step hook of :meth:`rollout_one`;
         ``perturbation`` is applied after the restore (its arm noise at every control step)."""
         plan = self.controller.plan(genome)
-        T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.T // 2
+        T, k, half = self.controller.T, self.robot_spec.sim_steps_per_control, self.controller.half_step
         arm, grip = plan.arm, plan.grip.tolist()
         moving = (~np.isnan(arm[:, 0])).tolist()  # False while the arm is frozen (closing)
         path = out.ee_path[i]

@@ -70,6 +70,7 @@ class WaypointController:
         episode_steps: int,
         closing_steps: int,
         n_primitives: int = 0,
+        half_way: float = 0.5,
     ) -> None:
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
@@ -80,6 +81,10 @@ class WaypointController:
         self.S = self.T - 1 - self.C
         if self.C < 1 or self.S < 3:
             raise ValueError(f"episode of {self.T} steps too short for closing over {self.C} steps")
+        if not 0.0 <= half_way < 1.0:
+            raise ValueError(f"half_way must be in [0, 1), got {half_way}")
+        self.half_step = int(self.T * float(half_way))
+        """Control step at which b4, b5 are recorded (``T // 2`` by default: the paper's T/2)."""
         self.n_primitives = int(n_primitives)
         self.genome_dim = 3 * self.n_arm + 1 + (1 if self.n_primitives else 0)
         knots = np.array([0.0, self.S / 3.0, 2.0 * self.S / 3.0, float(self.S)])
@@ -161,4 +166,4 @@ def controller_for(robot: RobotSpec, sim: SimConfig) -> WaypointController:
     control_dt = sim.time_step * robot.sim_steps_per_control
     closing_steps = max(1, int(round(robot.closing_s / control_dt)))
     return WaypointController(robot.arm_lower, robot.arm_upper, robot.initial_arm, robot.episode_steps, closing_steps,
-                              n_primitives=robot.n_primitives)
+                              n_primitives=robot.n_primitives, half_way=sim.half_way)
