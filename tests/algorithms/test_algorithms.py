@@ -554,3 +554,142 @@ def test_random_search_does_not_depend_on_the_eligibility_convention():
     np.testing.assert_array_equal(a.successes.genomes, b.successes.genomes)
     assert len(a.successes) > 0
     assert "eligibility" not in a.config  # nor does its configuration (same run digest as before)
+
+
+# ---------------------------------------------------------------------------------- qd_grasp variants
+def b1_line_outcomes(b1_x, valid):
+    """Valid untouched rollouts whose b1 lies on the x axis at ``b1_x`` (b4 equal for all)."""
+    return line_outcomes(b1_x, [0.0] * len(b1_x), valid)
+
+
+@pytest.mark.parametrize("cls", [NSMBS, E2R])
+def test_archive_mode_novelty_takes_the_most_novel_on_the_first_descriptor(cls):
+    """mu = 3, lambda = 4, k = 1, n_a = 2. b1 x: parents [0, 0.1, 2], offspring [4, 5.5, 8, 9]
+    with the last invalid. Offspring novelty on b1 (distance to the nearest other valid one):
+    4 -> 1.5 (5.5), 5.5 -> 1.5 (4), 8 -> 2.5 (5.5): archived rows 0 and 2 (the 1.5 tie goes to
+    the lower row), for every seed. The paper's random draw takes {0, 2} one time in three."""
+    for seed in range(5):
+        algo = cls(DIM, mu=3, lambda_=4, k=1, n_a=2, seed=seed, archive_mode="novelty")
+        algo.tell(algo.ask(), b1_line_outcomes([0.0, 0.1, 2.0], [True] * 3))
+        x = algo.ask()
+        info = algo.tell(x, b1_line_outcomes([4.0, 5.5, 8.0, 9.0], [True, True, True, False]))
+        assert np.nonzero(info["archived"])[0].tolist() == [0, 2]
+        np.testing.assert_array_equal(algo.archive["b1"][:, 0], [4.0, 8.0])
+    assert algo.config["archive_mode"] == "novelty"
+
+
+@pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
+def test_archive_cap_keeps_nine_tenths_at_random_once_reached(cls):
+    """n_a = 3 per generation, cap 9: sizes 3, 6, then 9 >= 9 -> int(0.9 * 9) = 8, 11 -> 9,
+    12 -> 10, 13 -> 11 (qd_grasp: checked after each addition, len >= limit, keep 90 %). The kept
+    rows are rows of the archive before the cut, in order. No cap (default): 3, 6, 9, 12, ..."""
+    algo = cls(DIM, mu=12, lambda_=8, n_a=3, seed=0, archive_cap=9)
+    plain = cls(DIM, mu=12, lambda_=8, n_a=3, seed=0)
+    run(algo, 1)
+    run(plain, 1)
+    sizes, plain_sizes = [], []
+    name = algo.descriptor_names[0]
+    for _ in range(6):
+        x = algo.ask()
+        before = algo.archive[name].copy() if algo.archive else algo.descriptors(toy_outcomes(x))[name][:0]
+        info = algo.tell(x, toy_outcomes(x))
+        sizes.append(len(algo.archive[name]))
+        grown = np.concatenate([before, algo.descriptors(toy_outcomes(x))[name][info["archived"]]])
+        after = algo.archive[name]
+        if len(after) < len(grown):  # a cut: an ordered subset of the grown archive
+            idx = [int(np.nonzero((grown == row).all(axis=1))[0][0]) for row in after]
+            assert idx == sorted(idx) and len(set(idx)) == len(idx)
+        run(plain, 1)
+        plain_sizes.append(len(plain.archive[name]))
+    assert sizes == [3, 6, 8, 9, 10, 11]
+    assert plain_sizes == [3, 6, 9, 12, 15, 18]
+
+
+def test_tournament_survivors_come_from_qd_grasp_tournaments():
+    """NSMBS with tournament = 0.5: the survivors are multi_bc_tournament's picks (tested by hand in
+    tests/core) drawn from the selection stream, put-back included: on a pool where one row is far
+    more novel than the rest, it survives several times; the paper's multiBCSel keeps it once."""
+    from e2r.core.selection import multi_bc_tournament
+
+    algo = NSMBS(DIM, mu=6, lambda_=6, k=1, n_a=0, seed=4, tournament=0.5)
+    algo.tell(algo.ask(), b1_line_outcomes([0.0, 0.1, 0.2, 0.3, 0.4, 0.5], [True] * 6))
+    x = algo.ask()
+    sel = np.random.Generator(np.random.PCG64())
+    sel.bit_generator.state = algo.state_dict()["rng"]["selection"]
+    pop0 = algo.population.copy()
+    info = algo.tell(x, b1_line_outcomes([0.6, 0.7, 0.8, 0.9, 1.0, 50.0], [True] * 6))
+    pool = np.concatenate([pop0, x])
+    bx = np.r_[[0.0, 0.1, 0.2, 0.3, 0.4, 0.5], [0.6, 0.7, 0.8, 0.9, 1.0, 50.0]]
+    gap = np.abs(bx[:, None] - bx[None, :]) + np.diag(np.full(12, np.inf))
+    full = {"b1": gap.min(axis=1)}  # k = 1: the distance to the nearest other point
+    np.testing.assert_allclose(info["novelty"]["b1"], full["b1"][6:], rtol=1e-12)
+    for n in ("b2", "b3", "b5"):
+        full[n] = np.full(12, np.nan)
+    expected = multi_bc_tournament(full, 6, 0.5, sel)
+    np.testing.assert_array_equal(algo.population, pool[expected])
+    assert np.sum((algo.population == x[5]).all(axis=1)) >= 2  # row 11 (b1 x = 50) won several times
+    with pytest.raises(ValueError, match="tournament"):
+        NS(DIM, seed=0, tournament=0.15)
+
+
+def _restart_generations(impatience: str, g_i: int, last: int) -> list[int]:
+    algo = E2R(DIM, seed=0, g_i=g_i, impatience=impatience)
+    out = []
+    for g in range(1, last + 1):
+        if algo._restart_due(g):
+            algo._restart(g)
+            out.append(g)
+    return out
+
+
+def test_impatience_schedules():
+    """Paper (Algorithm 1, ``g % G_I == 0``): restarts at 500, 1000, 1500. qd_grasp's counter
+    (incremented at the top of every generation, restart once it exceeds 500, then reset to 0):
+    501, 1002, 1503."""
+    assert _restart_generations("paper", 500, 1600) == [500, 1000, 1500]
+    assert _restart_generations("qd_grasp", 500, 1600) == [501, 1002, 1503]
+    # and through ask/tell: g_i = 3 restarts at generation 4 then 8 (init, g1-3, restart, g4-7, restart, g8)
+    algo = E2R(DIM, mu=12, lambda_=8, seed=0, g_i=3, g_r=1000, impatience="qd_grasp")
+    log: list = []
+    run(algo, 11, succeed_after=10**9, log=log)
+    assert [len(x) for x in log] == [12, 8, 8, 8, 12, 8, 8, 8, 8, 12, 8]
+    assert algo.n_restarts == 2 and algo.config["impatience"] == "qd_grasp"
+    with pytest.raises(ValueError, match="impatience"):
+        E2R(DIM, seed=0, impatience="500")
+
+
+@pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
+def test_b1_bounds_clip_the_final_object_position(cls):
+    """b1 = (0.5, -0.3, 0.9) and (-0.1, 0.05, -0.4) in a box x [-0.35, 0.35], y [-0.05, 0.3],
+    z [-0.2, 0.5] become (0.35, -0.05, 0.5) and (-0.1, 0.05, -0.2); without bounds b1 is unchanged."""
+    out = empty_outcomes(2, T)
+    out.valid[:] = True
+    out.b1[:] = [[0.5, -0.3, 0.9], [-0.1, 0.05, -0.4]]
+    out.b2[:] = out.b4[:] = 0.0
+    out.b3[:] = out.b5[:] = [0.0, 0.0, 0.0, 1.0]
+    out = apply_eligibility(out)
+    clipped = cls(DIM, seed=0, b1_bounds=[-0.35, 0.35, -0.05, 0.3, -0.2, 0.5]).descriptors(out)
+    plain = cls(DIM, seed=0).descriptors(out)
+    name = cls.descriptor_names[0]
+    expected = np.array([[0.35, -0.05, 0.5], [-0.1, 0.05, -0.2]])
+    np.testing.assert_array_equal(clipped[name][:, :3], expected)  # NS: b1 is the first block of "ns"
+    np.testing.assert_array_equal(plain[name][:, :3], out.b1)
+    with pytest.raises(ValueError, match="b1_bounds"):
+        cls(DIM, seed=0, b1_bounds=[0.0, 1.0, 0.0, 1.0, 1.0, 0.0])
+
+
+def test_variant_defaults_are_the_papers_and_old_checkpoints_load():
+    """Defaults: random archive, no cap, whole-pool multiBCSel, g % G_I, unclipped b1. A checkpoint
+    saved before these keywords existed (its config lacks them) loads into a default object, and
+    not into one that sets a variant."""
+    for cls in (NS, NSMBS, E2R):
+        c = cls(DIM, seed=0).config
+        assert (c["archive_mode"], c["archive_cap"], c["tournament"], c["b1_bounds"]) == ("random", 0, 0.0, [])
+    assert E2R(DIM, seed=0).config["impatience"] == "paper"
+    for cls in (NSMBS, E2R):
+        state = run(cls(DIM, **SMALL), 3).state_dict()
+        for k in cls.LATER_PARAMS:
+            state["config"].pop(k)
+        cls(DIM, **SMALL).load_state_dict(state)
+        with pytest.raises(ValueError, match="another config"):
+            cls(DIM, **SMALL, archive_cap=100).load_state_dict(state)

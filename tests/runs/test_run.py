@@ -337,3 +337,45 @@ def test_parallel_run_equals_serial_run(tmp_path, executor):
         assert np.array_equal(fa[k], fb[k], equal_nan=fa[k].dtype.kind == "f"), k
     ra, rb = load_repertoire(tmp_path / "serial"), load_repertoire(tmp_path / executor)
     assert len(ra) == len(rb) and np.array_equal(ra.genome, rb.genome)
+
+
+def test_qd_grasp_variants_are_set_like_other_parameters_and_recorded(tmp_path):
+    """``--set`` (or a TOML ``params`` table) reaches the variants: the algorithm's (archive,
+    tournament, impatience, b1 bounds) and the rollout's half-way time, which goes into the task's
+    SimConfig. config.json records them in ``run.params`` (and ``task.sim.half_way``). Default runs
+    keep the digest they had before the variants existed (values from e2r at 5ce9d18), so they
+    resume; setting a variant changes it."""
+    import argparse
+
+    from e2r.cli import _run_config
+    from e2r.runs.run import task_sim_config
+
+    old = {"e2r": "71928c16583700bd", "nsmbs": "cc5a510830895da4", "ns": "c9a519d8c9abb915",
+           "random": "866d0f3dfa2799c8"}
+    for algo, digest in old.items():
+        assert RunConfig(algo=algo).resolved().digest() == digest
+    sets = ["archive_mode=\"novelty\"", "n_a=40", "archive_cap=25000", "tournament=0.15", "impatience=qd_grasp",
+            "b1_bounds=[-0.35, 0.35, -0.05, 0.3, -0.2, 0.5]", "half_way=0.25"]
+    ns = argparse.Namespace(config=None, set=sets, **{k: None for k in
+                            ("robot", "object", "algo", "budget", "seed", "checkpoint_every", "init_genomes", "sim",
+                             "mu", "lambda", "k", "n_a", "p_e", "g_i", "g_r", "sigma")})
+    cfg = _run_config(ns)
+    cfg = RunConfig(**{**cfg.to_dict(), "budget": 60, "params": {**cfg.params, "mu": 12, "lambda_": 6}})
+    assert cfg.resolved().digest() != RunConfig(algo="e2r", params={"mu": 12, "lambda_": 6}).resolved().digest()
+    assert task_sim_config(cfg.resolved()).half_way == 0.25
+    run(cfg, tmp_path / "r", progress=False, evaluate=toy_evaluate)
+    conf = json.loads((tmp_path / "r" / "config.json").read_text())
+    p = conf["run"]["params"]
+    assert (p["archive_mode"], p["n_a"], p["archive_cap"], p["tournament"], p["impatience"], p["half_way"]) == (
+        "novelty", 40, 25000, 0.15, "qd_grasp", 0.25)
+    assert p["b1_bounds"] == [-0.35, 0.35, -0.05, 0.3, -0.2, 0.5]
+    assert conf["task"]["sim"]["half_way"] == 0.25
+    state, _ = load_tree(tmp_path / "r" / "checkpoint.npz")
+    assert state["config"]["tournament"] == 0.15 and "half_way" not in state["config"]  # a task, not an algorithm, key
+    dflt = RunConfig(algo="nsmbs", budget=30, params={"mu": 12, "lambda_": 6})
+    run(dflt, tmp_path / "d", progress=False, evaluate=toy_evaluate)
+    p = json.loads((tmp_path / "d" / "config.json").read_text())["run"]["params"]
+    assert (p["archive_mode"], p["archive_cap"], p["tournament"], p["b1_bounds"], p["half_way"]) == (
+        "random", 0, 0.0, [], 0.5)
+    with pytest.raises(E2RError, match="half_way must be a number"):
+        RunConfig(params={"half_way": "T/4"}).resolved()

@@ -25,7 +25,7 @@ import numpy as np
 from e2r.core.archive import ArrayStore, SuccessArchive
 from e2r.core.novelty import KDTREE_MAX_DIM, GrowingKnn, eligible_rows, growing_novelty, multi_novelty
 from e2r.core.operators import gaussian_mutation, uniform_genomes
-from e2r.core.selection import multi_bc_select, refill, sample_indices
+from e2r.core.selection import most_novel, multi_bc_select, multi_bc_tournament, refill, sample_indices
 from e2r.outcome import DEFAULT_ELIGIBILITY, DESCRIPTORS, Outcomes, check_eligibility
 
 logger = logging.getLogger(__name__)
@@ -61,6 +61,10 @@ class Algorithm:
     """
 
     name: ClassVar[str] = "base"
+    LATER_PARAMS: ClassVar[dict[str, Any]] = {}
+    """Hyper-parameters added after e2r 0.1, with the default that gives the old behaviour: a run
+    or checkpoint made before one existed holds it at this value (its ``config.json`` digest
+    leaves it out while it has it, so old runs resume; see :meth:`RunConfig.digest`)."""
     RNG_NAMES: ClassVar[tuple[str, ...]] = ("init", "parents", "mutation", "archive", "selection")
 
     def __init__(
@@ -301,8 +305,9 @@ class Algorithm:
         """Restore :meth:`state_dict` output into this object (built with the same config)."""
         if state.get("format") != FORMAT or state.get("algorithm") != self.name:
             raise ValueError(f"state is {state.get('format')}/{state.get('algorithm')}, expected {FORMAT}/{self.name}")
-        diff = {k: (v, state["config"].get(k)) for k, v in self.config.items() if state["config"].get(k) != v}
-        if diff or set(state["config"]) != set(self.config):
+        saved = {**{k: v for k, v in self.LATER_PARAMS.items() if k in self.config}, **state["config"]}
+        diff = {k: (v, saved.get(k)) for k, v in self.config.items() if saved.get(k) != v}
+        if diff or set(saved) != set(self.config):
             raise ValueError(f"state was saved with another config (this object vs state): {diff}")
         self._generation, self._n_evaluated = int(state["generation"]), int(state["n_evaluated"])
         p = state["pending"]
@@ -345,6 +350,24 @@ class NoveltyAlgorithm(Algorithm):
     code): when each descriptor is defined (see :mod:`e2r.outcome`).
     Invalid rollouts have no eligible descriptor: they are neither scored, archived, nor selected
     (except by the refill fallback of :func:`e2r.core.selection.refill`).
+
+    qd_grasp's variants (docs/fidelity.md; the defaults are the paper's):
+
+    * ``archive_mode`` "random" (default: ``n_a`` offspring drawn uniformly, the paper's and
+      Morel's NSMBS) | "novelty" (the ``n_a`` offspring most novel on the first descriptor,
+      ``descriptor_names[0]``, as qd_grasp's ``NoveltyArchive.fill_novelty_based``; qd_grasp adds
+      ``int(0.4 * pop)``, so ``n_a=40``);
+    * ``archive_cap`` 0 (default: no cap) | c > 0: after an addition that brings the archive to c
+      rows or more, a uniform random ``int(0.9 * rows)`` of them are kept (qd_grasp:
+      ``ARCHIVE_LIMIT_SIZE = 25000``, ``ARCHIVE_DECREMENTAL_RATIO = 0.9``);
+    * ``tournament`` 0.0 (default: multiBCSel over the whole pool without put-back, Morel's
+      ``tournsize='max'``) | r > 0: qd_grasp's tournaments of ``int(r * pool)`` with put-back and a
+      random fill (:func:`e2r.core.selection.multi_bc_tournament`; qd_grasp ``TOURNSIZE_RATIO = 0.15``);
+      NS keeps its novelty truncation;
+    * ``b1_bounds`` ``[]`` (default: b1 is the object's absolute position, unclipped) | six numbers
+      ``[x_lo, x_hi, y_lo, y_hi, z_lo, z_hi]`` (world frame, m): b1 is clipped to that box before
+      novelty (qd_grasp clips the final object offset (dx, dy, z) to
+      ``[[-0.35, 0.35], [-0.15, 0.2], [-0.2, 0.5]]``: add the object's rest x, y to the x, y bounds).
     An individual with no other eligible point on a descriptor has novelty ``inf`` there.
     With the k-d tree backend the archive's trees are kept between generations
     (:class:`e2r.core.novelty.GrowingKnn`: new rows go to a small tree, the big one is rebuilt
@@ -363,13 +386,31 @@ class NoveltyAlgorithm(Algorithm):
         n_a: int = 10,
         knn_backend: str = "auto",
         eligibility: str = DEFAULT_ELIGIBILITY,
+        archive_mode: str = "random",
+        archive_cap: int = 0,
+        tournament: float = 0.0,
+        b1_bounds: list | tuple = (),
         **kwargs: Any,
     ) -> None:
         super().__init__(genome_dim, seed=seed, **kwargs)
         if int(k) < 1 or int(n_a) < 0 or knn_backend not in ("auto", "kdtree", "brute"):
             raise ValueError(f"need k >= 1, n_a >= 0, knn_backend auto|kdtree|brute; got {k}, {n_a}, {knn_backend!r}")
+        if archive_mode not in ("random", "novelty"):
+            raise ValueError(f"archive_mode must be 'random' or 'novelty', got {archive_mode!r}")
+        if int(archive_cap) < 0 or not 0.0 <= float(tournament) <= 1.0:
+            raise ValueError(f"need archive_cap >= 0 (0: no cap) and 0 <= tournament <= 1 (0: the whole pool), "
+                             f"got {archive_cap}, {tournament}")
+        if b1_bounds is None:
+            b1_bounds = ()
+        if len(b1_bounds):
+            b = np.asarray(b1_bounds, np.float64)
+            if b.shape != (6,) or not np.isfinite(b).all() or np.any(b[1::2] < b[0::2]):
+                raise ValueError(f"b1_bounds must be [x_lo, x_hi, y_lo, y_hi, z_lo, z_hi] with lo <= hi, got {b1_bounds}")
+        b1_bounds = [float(v) for v in b1_bounds]
         self.k, self.n_a, self.knn_backend = int(k), int(n_a), knn_backend
         self.eligibility = check_eligibility(eligibility)
+        self.archive_mode, self.archive_cap, self.tournament = archive_mode, int(archive_cap), float(tournament)
+        self.b1_bounds = b1_bounds
         self._archive = ArrayStore()
         self._archive_knn: dict[str, tuple[int, int, GrowingKnn]] = {}  # name -> (epoch, rows, index)
         self.reference_knn = False
@@ -379,7 +420,11 @@ class NoveltyAlgorithm(Algorithm):
     @property
     def config(self) -> dict[str, Any]:
         return {**super().config, "k": self.k, "n_a": self.n_a, "knn_backend": self.knn_backend,
-                "eligibility": self.eligibility}
+                "eligibility": self.eligibility, "archive_mode": self.archive_mode, "archive_cap": self.archive_cap,
+                "tournament": self.tournament, "b1_bounds": list(self.b1_bounds)}
+
+    LATER_PARAMS: ClassVar[dict[str, Any]] = {"archive_mode": "random", "archive_cap": 0, "tournament": 0.0,
+                                              "b1_bounds": []}
 
     @property
     def archive(self) -> dict[str, np.ndarray]:
@@ -393,9 +438,18 @@ class NoveltyAlgorithm(Algorithm):
         out = {}
         for name in self.descriptor_names:
             b = np.array(getattr(outcomes, name), np.float64)
+            if name == "b1":
+                b = self._clip_b1(b)
             b[~eligible[name]] = np.nan
             out[name] = b
         return out
+
+    def _clip_b1(self, b1: np.ndarray) -> np.ndarray:
+        """b1 (n, 3) clipped to :attr:`b1_bounds` (unchanged without bounds; NaN stays NaN)."""
+        if not self.b1_bounds:
+            return b1
+        lo, hi = np.asarray(self.b1_bounds[0::2]), np.asarray(self.b1_bounds[1::2])
+        return np.clip(b1, lo, hi)
 
     def _incremental_knn(self, dim: int) -> bool:
         """Whether descriptors of dimension ``dim`` go through the kept k-d trees (the k-d tree
@@ -432,14 +486,21 @@ class NoveltyAlgorithm(Algorithm):
         return result
 
     def _archive_choice(self, off_desc: Mapping[str, np.ndarray], off_nov: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Offspring rows to archive: ``n_a`` drawn uniformly among those with an eligible descriptor."""
+        """Offspring rows to archive: ``n_a`` drawn uniformly among those with an eligible descriptor
+        (``archive_mode`` "random"), or the ``n_a`` most novel on the first descriptor ("novelty";
+        ties to the lower row; rows ineligible there are never taken)."""
+        if self.archive_mode == "novelty":
+            return np.sort(most_novel(off_nov[self.descriptor_names[0]], self.n_a))
         cand = np.nonzero(np.any([eligible_rows(d) for d in off_desc.values()], axis=0))[0]
         if len(cand) <= self.n_a:
             return cand
         return np.sort(self._rng["archive"].choice(cand, size=self.n_a, replace=False))
 
     def _select(self, novelty: Mapping[str, np.ndarray], n_pool: int) -> np.ndarray:
-        """``mu`` pool indices: multiBCSel, refilled with copies (see :func:`refill`)."""
+        """``mu`` pool indices: multiBCSel, refilled with copies (see :func:`refill`); with
+        ``tournament`` > 0, qd_grasp's tournaments (:func:`multi_bc_tournament`)."""
+        if self.tournament > 0:
+            return multi_bc_tournament(novelty, self.mu, self.tournament, self._rng["selection"])
         picked = multi_bc_select(novelty, self.mu, self._rng["selection"])
         return refill(picked, self.mu, n_pool, self._rng["selection"])
 
@@ -456,10 +517,23 @@ class NoveltyAlgorithm(Algorithm):
         off = slice(len(pool_g) - n_off, None)
         chosen = self._archive_choice({n: d[off] for n, d in desc.items()}, {n: v[off] for n, v in nov.items()})
         self._archive.append({name: d[off][chosen] for name, d in desc.items()})
+        self._cap_archive()
         archived = np.zeros(n_off, bool)
         archived[chosen] = True
         survived = self._install(pool_g, pool_o, self._select(nov, len(pool_g)), n_off)
         return {"novelty": {n: v[off].copy() for n, v in nov.items()}, "survived": survived, "archived": archived}
+
+    def _cap_archive(self) -> None:
+        """``archive_cap`` > 0 and the archive holds that many rows or more: keep a uniform random
+        ``int(0.9 * rows)`` of them, in their order (qd_grasp ``UnstructuredArchive.manage_archive_size``)."""
+        n = len(self._archive)
+        if self.archive_cap <= 0 or n < self.archive_cap:
+            return
+        keep = np.sort(self._rng["archive"].choice(n, size=int(n * 0.9), replace=False))
+        kept = {name: np.array(self._archive[name][keep]) for name in self._archive.names}
+        self._archive.clear()
+        self._archive.append(kept)
+        logger.debug("novelty archive capped: %d of %d rows kept", len(keep), n)
 
     def _extra_state(self) -> dict[str, Any]:
         return {"archive": self._archive.state_dict()}

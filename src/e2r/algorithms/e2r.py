@@ -71,7 +71,8 @@ class E2R(NoveltyAlgorithm):
 
     Each generation g = 1, 2, ...:
 
-    1. **Impatience**: if ``a_s`` is empty and g is a multiple of ``g_i``, the novelty archive is
+    1. **Impatience**: if ``a_s`` is empty and g is a multiple of ``g_i`` (``impatience="paper"``;
+       ``"qd_grasp"``: g is more than ``g_i`` after the last restart, see :meth:`_restart_due`), the novelty archive is
        cleared and the population is re-initialised: that ask returns ``mu`` fresh U(-1, 1)
        genomes (counted in the budget), which are told and become the population; the *next* ask
        returns generation g's ``lambda_`` offspring. Such a generation has two ask/tell rounds
@@ -105,6 +106,9 @@ class E2R(NoveltyAlgorithm):
     and ``sigma_tiny=0.01`` are the "small" and "near-zero" ones; ``sigma`` (before the first
     success) is the baselines' Gaussian sigma.
 
+    The keywords of :class:`e2r.algorithms.base.NoveltyAlgorithm` (``archive_mode``,
+    ``archive_cap``, ``tournament``, ``b1_bounds``: qd_grasp's variants, docs/fidelity.md) pass through.
+
     Extra public state: ``n_restarts``, ``n_regenerations``, ``last_regeneration`` (rows of
     ``successes`` that formed the last regenerated population), ``explore_sigma`` and
     ``refine_sigma`` (genome_dim,) vectors.
@@ -135,10 +139,15 @@ class E2R(NoveltyAlgorithm):
         indpb: float = 1.0,
         knn_backend: str = "auto",
         eligibility: str = DEFAULT_ELIGIBILITY,
+        impatience: str = "paper",
+        **kwargs: Any,
     ) -> None:
         base = dict(mu=mu, lambda_=lambda_, k=k, n_a=n_a, sigma=sigma, indpb=indpb, knn_backend=knn_backend,
                     eligibility=eligibility)
-        super().__init__(genome_dim, seed=seed, **base)
+        super().__init__(genome_dim, seed=seed, **base, **kwargs)
+        if impatience not in ("paper", "qd_grasp"):
+            raise ValueError(f"impatience must be 'paper' or 'qd_grasp', got {impatience!r}")
+        self.impatience = impatience
         if not (0.0 <= p_e <= 1.0 and abs(p_e + p_r - 1.0) < 1e-9):
             raise ValueError(f"need 0 <= p_e <= 1 and p_e + p_r == 1, got p_e={p_e}, p_r={p_r}")
         if int(g_i) < 1 or int(g_r) < 1:
@@ -163,11 +172,21 @@ class E2R(NoveltyAlgorithm):
             **super().config,
             **{k: getattr(self, k) for k in ("p_e", "p_r", "g_i", "g_r", "sigma_explore", "sigma_refine", "sigma_small", "sigma_tiny")},
             "n_arm": self.n_arm,
+            "impatience": self.impatience,
         }
+
+    LATER_PARAMS: ClassVar[dict[str, Any]] = {**NoveltyAlgorithm.LATER_PARAMS, "impatience": "paper"}
 
     # ------------------------------------------------------------------ impatience
     def _restart_due(self, g: int) -> bool:
-        return len(self._successes) == 0 and g % self.g_i == 0 and self._restarted_at != g
+        """No success yet, and g is a multiple of ``g_i`` (``impatience="paper"``: generations 500,
+        1000, ...), or, ``"qd_grasp"``, more than ``g_i`` generations have passed since the start or
+        the last restart (qd_grasp ``evolutionary_process.py:run_qd_local``'s counter: 501, 1002, ...)."""
+        if len(self._successes) or self._restarted_at == g:
+            return False
+        if self.impatience == "qd_grasp":
+            return g - self._restarted_at > self.g_i
+        return g % self.g_i == 0
 
     def _restart(self, g: int) -> None:
         logger.info("E2R impatience restart at generation %d (no success after %d rollouts)", g, self._n_evaluated)

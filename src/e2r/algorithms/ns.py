@@ -23,7 +23,8 @@ class NS(NoveltyAlgorithm):
       or selected unless the population has to be refilled).
     * Novelty of population + offspring against population + offspring + archive (k nearest).
     * Archive: ``n_a`` offspring per generation, drawn at random (``archive_mode="random"``,
-      default, as in NSMBS/E2R), or the ``n_a`` most novel offspring (``"novelty"``, GB's NS).
+      default, as in NSMBS/E2R), or the ``n_a`` most novel offspring (``"novelty"``, GB's NS);
+      ``archive_cap`` and ``b1_bounds`` as in :class:`e2r.algorithms.base.NoveltyAlgorithm`.
     * Survivors: the ``mu`` most novel of population + offspring (refilled with copies if fewer
       are valid). Parents: uniform without replacement.
 
@@ -34,33 +35,26 @@ class NS(NoveltyAlgorithm):
     name: ClassVar[str] = "ns"
     descriptor_names: ClassVar[tuple[str, ...]] = (NS_DESCRIPTOR,)
 
-    def __init__(
-        self, genome_dim: int, *, seed: int | np.random.SeedSequence, archive_mode: str = "random", **kwargs: Any
-    ) -> None:
-        super().__init__(genome_dim, seed=seed, **kwargs)
-        if archive_mode not in ("random", "novelty"):
-            raise ValueError(f"archive_mode must be 'random' or 'novelty', got {archive_mode!r}")
-        self.archive_mode = archive_mode
+    LATER_PARAMS: ClassVar[dict[str, Any]] = {"archive_cap": 0, "tournament": 0.0, "b1_bounds": []}
+    """``archive_mode`` is not one: NS had it from the start (it is in every NS run's digest)."""
 
-    @property
-    def config(self) -> dict[str, Any]:
-        return {**super().config, "archive_mode": self.archive_mode}
+    def __init__(self, genome_dim: int, *, seed: int | np.random.SeedSequence, **kwargs: Any) -> None:
+        super().__init__(genome_dim, seed=seed, **kwargs)
+        if self.tournament:
+            raise ValueError("NS selects by novelty truncation: tournament (multiBCSel's) must stay 0")
 
     def descriptors(self, outcomes: Outcomes) -> dict[str, np.ndarray]:
         eligible = outcomes.eligible_under(self.eligibility)
         parts = []
         for name in DESCRIPTORS:
             b = np.array(getattr(outcomes, name), np.float64)
+            if name == "b1":
+                b = self._clip_b1(b)
             ok = eligible[name][:, None] & np.isfinite(b)
             parts.append(np.where(ok, b, 0.0))
         bd = np.concatenate(parts, axis=1)
         bd[~np.asarray(outcomes.valid, bool)] = np.nan
         return {NS_DESCRIPTOR: bd}
-
-    def _archive_choice(self, off_desc: Mapping[str, np.ndarray], off_nov: Mapping[str, np.ndarray]) -> np.ndarray:
-        if self.archive_mode == "random":
-            return super()._archive_choice(off_desc, off_nov)
-        return np.sort(most_novel(off_nov[NS_DESCRIPTOR], self.n_a))
 
     def _select(self, novelty: Mapping[str, np.ndarray], n_pool: int) -> np.ndarray:
         return refill(most_novel(novelty[NS_DESCRIPTOR], self.mu), self.mu, n_pool, self._rng["selection"])

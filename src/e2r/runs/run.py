@@ -38,6 +38,12 @@ from e2r.runs.rundir import check_same_system, recorded_task
 
 log = logging.getLogger(__name__)
 
+TASK_PARAMS: dict[str, Any] = {"half_way": 0.5}
+"""Hyper-parameters of the rollout rather than of the algorithm, set like the algorithm's
+(``--set half_way=0.25``, a TOML ``params`` entry) and recorded in ``config.json`` with them, with
+their defaults: ``half_way`` is :attr:`e2r.assets.specs.SimConfig.half_way` (when b4, b5 are
+recorded). Runs made before one existed hold its default (left out of the digest there)."""
+
 RUN_FILES = ("config.json", "checkpoint.npz", "metrics.jsonl", "repertoire.npz", "repertoire.json", "summary.json",
              "init_genomes.npy", "run.log")
 
@@ -86,6 +92,7 @@ class RunConfig:
                 for n, p in inspect.signature(cls.__dict__["__init__"]).parameters.items():
                     if p.default is not p.empty and n not in ("seed", "n_arm"):
                         known[n] = p.default
+        known.update(TASK_PARAMS)
         unknown = sorted(set(self.params) - set(known))
         if unknown:
             raise E2RError(f"unknown hyper-parameter(s) {unknown} for {self.algo}; valid: {', '.join(sorted(known))}")
@@ -113,6 +120,16 @@ class RunConfig:
             d.pop("init_genomes")
         if d["sim"] == "pybullet":  # PyBullet runs keep the digest they had before the field existed
             d.pop("sim")
+        later = dict(TASK_PARAMS)
+        try:
+            from e2r.algorithms import ALGORITHMS
+
+            later.update(ALGORITHMS[self.algo].LATER_PARAMS)
+        except KeyError:
+            pass
+        for n, v in later.items():  # parameters added later, at their default: the digest they had before
+            if n in d["params"] and json.dumps(d["params"][n]) == json.dumps(v):
+                d["params"].pop(n)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -144,12 +161,20 @@ def _check_param(name: str, value: Any, default: Any) -> None:
         raise E2RError(f"hyper-parameter {name} must be {want}, got {_shown(value)}; e.g. --set {example}")
 
 
+def task_sim_config(cfg: RunConfig):
+    """The physics settings of ``cfg``'s task: the defaults, with its :data:`TASK_PARAMS`."""
+    from e2r.assets.specs import SimConfig
+
+    return SimConfig(**{n: cfg.params.get(n, v) for n, v in TASK_PARAMS.items()})
+
+
 def make_algorithm(cfg: RunConfig, genome_dim: int):
     from e2r.algorithms import ALGORITHMS
 
     cls = ALGORITHMS[cfg.algo]
+    params = {n: v for n, v in cfg.params.items() if n not in TASK_PARAMS}
     try:
-        return cls(genome_dim, seed=cfg.seed, **cfg.params)
+        return cls(genome_dim, seed=cfg.seed, **params)
     except (TypeError, ValueError) as exc:
         raise E2RError(f"bad hyper-parameters for {cfg.algo}: {exc}") from None
 
@@ -352,7 +377,7 @@ def run(cfg: RunConfig, out_dir: str | os.PathLike, *, resume: bool = False, for
     out = Path(out_dir)
     check_dir(out, resume, force)
     cfg = cfg.resolved()
-    task = make_task(cfg.robot, cfg.object, sim=cfg.sim)
+    task = make_task(cfg.robot, cfg.object, sim=task_sim_config(cfg), backend=cfg.sim)
     described = None  # task.describe(), computed once: it hashes every model file
     if resume:
         described = task.describe()
