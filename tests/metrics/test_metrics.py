@@ -134,7 +134,8 @@ def test_grasp_coverage_counts_voxels_anchored_at_the_origin():
                    [0.03, 0.03, 0.03],  # 0.03 / 0.01 = 2.9999999999999996 -> (3, 3, 3)
                    [np.nan, np.nan, np.nan]])  # no contact
     np.testing.assert_array_equal(M.contact_voxels(cp), [[-1, 0, 0], [0, 0, 0], [1, 0, 0], [3, 3, 3]])
-    assert M.grasp_coverage(cp) == {"count": 4, "fraction": None, "n_surface": None, "off_surface": None}
+    assert M.grasp_coverage(cp) == {"count": 4, "fraction": None, "n_surface": None, "off_surface": None,
+                                    "on_surface": None}
     assert M.grasp_coverage(cp, voxel=0.1)["count"] == 2
     assert M.grasp_coverage(np.zeros((0, 3)))["count"] == 0
 
@@ -180,6 +181,7 @@ def test_read_obj_and_unit_cube_surface_voxels(tmp_path):
     cp = np.array([[0.0001, 0.02, 0.02], [0.0002, 0.021, 0.025], [0.0499, 0.0499, 0.0499], [0.025, 0.025, 0.025]])
     gc = M.grasp_coverage(cp, 0.01, surface_points=M.sample_mesh_surface(cube, f, 20000, rng=2))
     assert gc["count"] == 3 and gc["n_surface"] == 98 and gc["off_surface"] == 1
+    assert gc["on_surface"] == 2  # the reading that leaves out the voxel the surface does not cross
     # the fraction snaps each contact to the nearest surface sample: the inner one lands on a face voxel
     assert gc["fraction"] == pytest.approx(3 / 98)
 
@@ -225,8 +227,8 @@ def test_coverage_curves_match_recomputation_and_are_monotone(densify):
     cps = np.sort([0, 1, 100, 1000, int(np.sort(ridx)[10]), int(np.sort(ridx)[10]) + 1, 2500, 5000, 10**6])
     surf = np.random.default_rng(9).uniform(-0.05, 0.05, size=(3000, 3))
     cur = M.coverage_curves(ridx, paths, cp, cps, *box, 0.04, 0.01, densify=densify, surface_points=surf)
-    assert set(cur) == {"rollouts", "successes", "ac", "gc", "gc_fraction"}
-    for key in ("successes", "ac", "gc", "gc_fraction"):
+    assert set(cur) == {"rollouts", "successes", "ac", "gc", "gc_fraction", "gc_on_surface"}
+    for key in ("successes", "ac", "gc", "gc_fraction", "gc_on_surface"):
         assert cur[key].shape == cps.shape and (np.diff(cur[key]) >= 0).all()
     for i, c in enumerate(cps):
         keep = ridx < c
@@ -236,6 +238,7 @@ def test_coverage_curves_match_recomputation_and_are_monotone(densify):
         gc = M.grasp_coverage(cp[keep], 0.01, surface_points=surf)
         assert cur["gc"][i] == gc["count"]
         assert cur["gc_fraction"][i] == pytest.approx(gc["fraction"])
+        assert cur["gc_on_surface"][i] == gc["on_surface"]
     assert cur["successes"][0] == 0 and cur["ac"][0] == 0 and cur["gc"][0] == 0
     assert cur["successes"][-1] == len(ridx)
 
@@ -249,6 +252,49 @@ def test_repertoire_curves_from_repertoire_arrays():
     np.testing.assert_array_equal(cur["rollouts"], np.arange(0, 5001, 500))
     assert cur["successes"][-1] == 50
     assert cur["ac"][-1] == pytest.approx(M.approach_coverage(rep, *box))
+
+
+def test_ac_readings_by_hand():
+    """The paper's "volume of 4 cm^3": the default reads 4 cm edges; AC_CELL_4CM3 reads a 4 cm^3
+    cube, 4e-6 ** (1/3) = 1.5874 cm edges. A box 0.4 x 0.04 x 0.04 m has 10 cells of 4 cm and
+    ceil(0.4 / 0.015874) x ceil(0.04 / 0.015874)^2 = 26 x 3 x 3 = 234 of the other. A path from
+    x = 0.01 to 0.09 at y = z = 0.02 (step 1 cm) visits 4 cm cells 0, 1, 2 (3 / 10), and 1.5874 cm
+    cells x 0..5 (6 / 234, floor(0.09 / 0.015874) = 5) in row y = z = 1."""
+    assert M.AC_CELL_4CM3 == pytest.approx(0.01587401052, rel=1e-9)
+    assert M.AC_CELL_4CM3 ** 3 == pytest.approx(4e-6, rel=1e-12)
+    p = [line(0.01, 0.09)]
+    assert M.n_cells(LO, HI, M.AC_CELL_4CM3) == 234
+    assert M.approach_coverage(p, LO, HI) == pytest.approx(3 / 10)
+    assert M.approach_coverage(p, LO, HI, M.AC_CELL_4CM3) == pytest.approx(6 / 234)
+    ids = M.visited_cells(p, LO, HI, M.AC_CELL_4CM3)
+    np.testing.assert_array_equal(ids, [i + 26 * (1 + 3 * 1) for i in range(6)])
+
+
+def test_ac_extra_points_count_the_half_way_pose():
+    """AC over the path up to touch, plus each success's b4 (the pose at T/2): path 1 is x 0.01 to
+    0.09 (cells 0-2) with b4 at x = 0.35 (cell 8, past its touch); path 2 is x 0.21 to 0.25
+    (cells 5, 6) with b4 at x = 0.22 (cell 5, already on its path); a NaN b4 counts nothing. Cells
+    {0, 1, 2, 5, 6} = 5 / 10 without, {0, 1, 2, 5, 6, 8} = 6 / 10 with. Curves: success 2 (at
+    rollout 7) brings cells 5, 6 and its b4 nothing more; success 1 (rollout 3) brings 0, 1, 2, 8."""
+    paths = [line(0.01, 0.09), line(0.21, 0.25)]
+    b4 = np.array([[0.35, 0.02, 0.02], [0.22, 0.02, 0.02]])
+    assert M.approach_coverage(paths, LO, HI) == pytest.approx(0.5)
+    assert M.approach_coverage(paths, LO, HI, extra_points=b4) == pytest.approx(0.6)
+    np.testing.assert_array_equal(M.visited_cells(paths, LO, HI, extra_points=b4), [0, 1, 2, 5, 6, 8])
+    nan_b4 = b4.copy()
+    nan_b4[0] = np.nan
+    assert M.approach_coverage(paths, LO, HI, extra_points=nan_b4) == pytest.approx(0.5)
+    cp = np.full((2, 3), np.nan)
+    cur = M.coverage_curves([3, 7], paths, cp, [0, 4, 8], LO, HI, extra_points=b4)
+    np.testing.assert_allclose(cur["ac"], [0.0, 0.4, 0.6])
+    flat, off = M.as_flat_paths(paths)
+    rep = {"rollout_index": np.array([3, 7]), "ee_path": flat, "ee_path_offsets": off, "contact_point": cp, "b4": b4}
+    np.testing.assert_allclose(M.repertoire_curves(rep, [8], LO, HI)["ac"], [0.5])
+    np.testing.assert_allclose(M.repertoire_curves(rep, [8], LO, HI, ac_points="path+b4")["ac"], [0.6])
+    with pytest.raises(E2RError, match="ac_points"):
+        M.repertoire_curves(rep, [8], LO, HI, ac_points="whole")
+    with pytest.raises(E2RError, match="extra_points"):
+        M.approach_coverage(paths, LO, HI, extra_points=b4[:1])
 
 
 def test_coverage_curves_scale_to_many_paths():

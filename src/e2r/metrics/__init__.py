@@ -26,19 +26,19 @@ importable from ``e2r.metrics``.
 
 from e2r.assets.meshes import read_obj, sample_mesh_surface, triangle_areas
 from e2r.errors import MetricsError
-from e2r.metrics.coverage import (AC_CELL, GC_VOXEL, CoverageTracker, approach_coverage, as_flat_paths, cell_centers,
+from e2r.metrics.coverage import (AC_CELL, AC_CELL_4CM3, GC_VOXEL, CoverageTracker, approach_coverage, as_flat_paths, cell_centers,
                                   cell_ids, contact_voxels, coverage_curves, grasp_coverage, grid_shape,
                                   mesh_surface_voxels, n_cells, repertoire_curves, snap_to_surface, split_paths,
-                                  surface_voxels, visited_cells)
+                                  surface_voxels, visited_cells, with_extra_points)
 from e2r.metrics.records import flatten_record, load_metrics, read_metrics_jsonl
 from e2r.metrics.stats import (MANN_WHITNEY_EXACT_MAX, holm, mann_whitney, mean_ci, repertoire_size,
                                rollouts_to_first_success, run_success, wilson_interval)
 
 __all__ = [
-    "AC_CELL", "GC_VOXEL", "MANN_WHITNEY_EXACT_MAX", "CoverageTracker", "MetricsError", "approach_coverage",
+    "AC_CELL", "AC_CELL_4CM3", "GC_VOXEL", "MANN_WHITNEY_EXACT_MAX", "CoverageTracker", "MetricsError", "approach_coverage",
     "as_flat_paths", "cell_centers", "cell_ids", "contact_voxels", "coverage_curves", "flatten_record",
     "grasp_coverage", "grid_shape", "holm", "load_metrics", "mann_whitney", "mean_ci", "mesh_surface_voxels", "n_cells",
     "read_metrics_jsonl", "read_obj", "repertoire_curves", "repertoire_size", "rollouts_to_first_success",
     "run_success", "sample_mesh_surface", "snap_to_surface", "split_paths", "surface_voxels", "triangle_areas",
-    "visited_cells", "wilson_interval",
+    "visited_cells", "wilson_interval", "with_extra_points",
 ]

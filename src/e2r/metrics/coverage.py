@@ -17,6 +17,8 @@ log = logging.getLogger(__name__)
 
 AC_CELL = 0.04
 """Default AC cell edge (m). The paper says "a volume of 4 cm^3" per cell; read as 4 cm edges."""
+AC_CELL_4CM3 = 4e-6 ** (1.0 / 3.0)
+"""The other reading of the paper's cell: a cube of 4 cm^3 volume, 1.587 cm edges."""
 GC_VOXEL = 0.01
 """Default GC voxel edge (m): the paper's 1 cm^3 voxels (1 cm edges)."""
 
@@ -189,22 +191,51 @@ def _min_per_id(ids: np.ndarray, key: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return ids[first], key[first]
 
 
+def with_extra_points(flat: np.ndarray, off: np.ndarray, extra_points: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Paths ``(flat, off)`` of n successes followed by ``extra_points`` (n, 3) or (n, j, 3) as
+    n * j one-point paths (success i's j points are paths ``n + i * j ...``; NaN rows count
+    nothing): e.g. the recorded pose at T/2, b4, which lies past the path's end (first touch)
+    whenever the touch came before T/2. Unchanged when ``extra_points`` is None."""
+    if extra_points is None:
+        return flat, off
+    n = len(off) - 1
+    e = np.asarray(extra_points, np.float64)
+    if e.ndim not in (2, 3) or e.shape[0] != n or e.shape[-1] != 3:
+        raise MetricsError(f"extra_points must have shape ({n}, 3) or ({n}, j, 3), one row per path, "
+                           f"got {np.shape(extra_points)}")
+    pts = e.reshape(-1, 3)
+    flat2 = np.concatenate([np.asarray(flat, np.float64).reshape(-1, 3), pts])
+    off2 = np.concatenate([off, off[-1] + np.arange(1, len(pts) + 1, dtype=np.int64)])
+    return flat2, off2
+
+
+def _extra_keys(key: np.ndarray, extra_points: np.ndarray | None) -> np.ndarray:
+    """``key`` (n,) of the paths, repeated for their extra points (see :func:`with_extra_points`)."""
+    if extra_points is None:
+        return key
+    e = np.asarray(extra_points)
+    j = 1 if e.ndim == 2 else (e.shape[1] if e.ndim == 3 else 0)
+    return np.concatenate([key, np.repeat(key, j)])
+
+
 def visited_cells(paths: Any, box_lo, box_hi, cell: float = AC_CELL, *, offsets: np.ndarray | None = None,
-                  densify: bool = False) -> np.ndarray:
+                  densify: bool = False, extra_points: np.ndarray | None = None) -> np.ndarray:
     """Sorted unique ids (int64, see :func:`cell_ids`) of the AC cells visited by ``paths``.
 
     Only the sampled points count (one per control step) unless ``densify``: then every segment of
     a path is linearly interpolated to steps <= ``cell / 2`` first (a segment that only clips a cell
     corner over less than that can still be missed). Points outside the box are ignored.
-    Union over several calls (``np.union1d``) gives incremental coverage.
+    Union over several calls (``np.union1d``) gives incremental coverage. ``extra_points`` (n, 3)
+    or (n, j, 3): points of each success counted besides its path (:func:`with_extra_points`).
     """
     flat, off = as_flat_paths(paths, offsets)
-    key = np.zeros(len(off) - 1, np.int64)
+    key = _extra_keys(np.zeros(len(off) - 1, np.int64), extra_points)
+    flat, off = with_extra_points(flat, off, extra_points)
     return _first_visits(flat, off, key, box_lo, box_hi, cell, densify)[0]
 
 
 def approach_coverage(paths: Any, box_lo, box_hi, cell: float = AC_CELL, *, offsets: np.ndarray | None = None,
-                      densify: bool = False) -> float:
+                      densify: bool = False, extra_points: np.ndarray | None = None) -> float:
     """Approach coverage AC in [0, 1]: visited cells / cells of the box.
 
     ``paths``: the successful end-effector paths up to first touch (world frame, m), as a list of
@@ -212,9 +243,12 @@ def approach_coverage(paths: Any, box_lo, box_hi, cell: float = AC_CELL, *, offs
     ``box_lo``, ``box_hi`` ``(3,)``: the operational-space box (m), closed. ``cell``: cell edge (m);
     the paper's "volume of 4 cm^3" is read as 4 cm edges (default 0.04). Cells are anchored at
     ``box_lo``; the last cell of an axis is truncated when the extent is not a multiple of ``cell``.
-    Points outside the box (and NaN) are ignored. See :func:`visited_cells` for ``densify``.
+    Points outside the box (and NaN) are ignored. See :func:`visited_cells` for ``densify`` and
+    ``extra_points``. Readings (docs/fidelity.md): ``cell=AC_CELL_4CM3`` takes "a volume of
+    4 cm^3" literally (a 1.59 cm cube); ``extra_points=b4`` counts the recorded T/2 pose too
+    (the repertoire stores the path up to first touch only, not the whole trajectory).
     """
-    ids = visited_cells(paths, box_lo, box_hi, cell, offsets=offsets, densify=densify)
+    ids = visited_cells(paths, box_lo, box_hi, cell, offsets=offsets, densify=densify, extra_points=extra_points)
     return len(ids) / n_cells(box_lo, box_hi, cell)
 
 
@@ -281,10 +315,13 @@ def grasp_coverage(contact_points: np.ndarray, voxel: float = GC_VOXEL, surface_
     ``surface_points`` (dense samples of the object surface, ``(m, 3)``, object frame) the share of
     the surface voxels that hold a contact (contacts in voxels the samples missed are not counted,
     so ``fraction <= 1``), else None; ``n_surface``: number of surface voxels (or None);
-    ``off_surface``: contact voxels outside the sampled surface voxels (or None), a sanity check.
+    ``off_surface``: contact voxels outside the sampled surface voxels (or None), a sanity check;
+    ``on_surface``: ``count - off_surface``, the paper's GC counting only voxels the surface crosses
+    (contacts sit on the collision geometry, a few mm off the visual surface; or None).
     """
     cv = contact_voxels(contact_points, voxel)
-    out: dict = {"count": int(len(cv)), "fraction": None, "n_surface": None, "off_surface": None}
+    out: dict = {"count": int(len(cv)), "fraction": None, "n_surface": None, "off_surface": None,
+                 "on_surface": None}
     if surface_points is not None:
         sv = surface_voxels(surface_points, voxel)
         if len(sv) == 0:
@@ -292,7 +329,7 @@ def grasp_coverage(contact_points: np.ndarray, voxel: float = GC_VOXEL, surface_
         on = _rows_in(cv, sv)
         snapped = contact_voxels(snap_to_surface(contact_points, surface_points), voxel)
         out.update(fraction=float(_rows_in(snapped, sv).sum()) / len(sv), n_surface=int(len(sv)),
-                   off_surface=int((~on).sum()))
+                   off_surface=int((~on).sum()), on_surface=int(on.sum()))
     return out
 
 
@@ -313,7 +350,8 @@ def mesh_surface_voxels(vertices: np.ndarray, faces: np.ndarray, voxel: float = 
 def coverage_curves(rollout_index: np.ndarray, paths: Any, contact_points: np.ndarray, checkpoints: Iterable[int],
                     box_lo, box_hi, cell: float = AC_CELL, voxel: float = GC_VOXEL, *,
                     offsets: np.ndarray | None = None, densify: bool = False,
-                    surface_points: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                    surface_points: np.ndarray | None = None,
+                    extra_points: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Successes, AC and GC of the successes with ``rollout_index < c`` for each checkpoint ``c``.
 
     ``rollout_index`` ``(n,)``: 0-based rollout of each success; ``paths``: its end-effector path
@@ -321,7 +359,9 @@ def coverage_curves(rollout_index: np.ndarray, paths: Any, contact_points: np.nd
     first contact point (object frame). ``checkpoints`` ``(k,)``: numbers of rollouts.
 
     Returns arrays ``(k,)``: ``rollouts`` (the checkpoints), ``successes`` (int), ``ac`` (float),
-    ``gc`` (int voxel count) and, with ``surface_points``, ``gc_fraction``. Each cell/voxel is
+    ``gc`` (int voxel count) and, with ``surface_points``, ``gc_fraction`` and ``gc_on_surface``
+    (the voxels of ``gc`` that the surface crosses). ``extra_points``: see :func:`visited_cells`
+    (e.g. b4, the pose at T/2). Each cell/voxel is
     stamped with the smallest rollout index that reaches it, then counted with ``searchsorted``:
     O(n log n + k log n), equal to recomputing the metrics on each prefix.
     """
@@ -335,7 +375,8 @@ def coverage_curves(rollout_index: np.ndarray, paths: Any, contact_points: np.nd
         raise MetricsError(f"rollout_index ({n}), paths ({len(off) - 1}) and contact_points ({len(cp)}) "
                            "must have one row per success")
     successes = np.searchsorted(np.sort(ridx), cps, side="left")
-    _, first_cell = _first_visits(flat, off, ridx, box_lo, box_hi, cell, densify)
+    _, first_cell = _first_visits(*with_extra_points(flat, off, extra_points), _extra_keys(ridx, extra_points),
+                                  box_lo, box_hi, cell, densify)
     ac = np.searchsorted(np.sort(first_cell), cps, side="left") / n_cells(box_lo, box_hi, cell)
     finite = np.all(np.isfinite(cp), axis=1)
     vox = _voxel_index(cp[finite], voxel)
@@ -364,13 +405,19 @@ def coverage_curves(rollout_index: np.ndarray, paths: Any, contact_points: np.nd
         else:
             first_s = np.zeros(0, np.int64)
         out["gc_fraction"] = np.searchsorted(np.sort(first_s), cps, side="left") / len(sv)
+        on = first_vox[_rows_in(uniq, sv)]
+        out["gc_on_surface"] = np.searchsorted(np.sort(on), cps, side="left").astype(np.int64)
     return out
 
 
 def repertoire_curves(repertoire: Any, checkpoints: Iterable[int] | None, box_lo, box_hi, cell: float = AC_CELL,
                       voxel: float = GC_VOXEL, *, densify: bool = False, surface_points: np.ndarray | None = None,
-                      budget: int | None = None, n_checkpoints: int = 100) -> dict[str, np.ndarray]:
+                      budget: int | None = None, n_checkpoints: int = 100,
+                      ac_points: str = "path") -> dict[str, np.ndarray]:
     """:func:`coverage_curves` of a loaded repertoire (a Repertoire or a mapping of its arrays).
+
+    ``ac_points``: what AC counts, "path" (default: the end-effector path up to first touch) or
+    "path+b4" (also the recorded pose at T/2, which lies past the path when the touch came first).
 
     ``checkpoints`` None: ``n_checkpoints`` evenly spaced rollout counts from 0 to ``budget``
     (default: the largest rollout index + 1), e.g. use the ``rollouts`` of ``metrics.jsonl``.
@@ -380,8 +427,12 @@ def repertoire_curves(repertoire: Any, checkpoints: Iterable[int] | None, box_lo
     if checkpoints is None:
         end = budget if budget is not None else (int(ridx.max()) + 1 if len(ridx) else 1)
         checkpoints = np.unique(np.linspace(0, end, n_checkpoints + 1).round().astype(np.int64))
+    if ac_points not in ("path", "path+b4"):
+        raise MetricsError(f"ac_points must be 'path' or 'path+b4', got {ac_points!r}")
+    extra = np.asarray(get("b4"), np.float64) if ac_points == "path+b4" else None
     return coverage_curves(ridx, get("ee_path"), get("contact_point"), checkpoints, box_lo, box_hi, cell, voxel,
-                           offsets=get("ee_path_offsets"), densify=densify, surface_points=surface_points)
+                           offsets=get("ee_path_offsets"), densify=densify, surface_points=surface_points,
+                           extra_points=extra)
 
 
 class CoverageTracker:
