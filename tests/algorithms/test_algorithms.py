@@ -693,3 +693,19 @@ def test_variant_defaults_are_the_papers_and_old_checkpoints_load():
         cls(DIM, **SMALL).load_state_dict(state)
         with pytest.raises(ValueError, match="another config"):
             cls(DIM, **SMALL, archive_cap=100).load_state_dict(state)
+
+
+@pytest.mark.parametrize("cls", [NS, NSMBS, E2R])
+def test_state_dict_round_trip_with_the_qd_grasp_variants(cls):
+    """The variants' state (a capped archive, tournaments' stream, clipped b1) survives a JSON + npz
+    checkpoint: the resumed object asks and selects what the original does."""
+    qd = dict(archive_mode="novelty", n_a=4, archive_cap=20, b1_bounds=[-0.5, 0.5, -0.5, 0.5, -0.5, 0.5])
+    if cls is not NS:
+        qd["tournament"] = 0.15
+    if cls is E2R:
+        qd["impatience"] = "qd_grasp"
+    algo = run(cls(DIM, **SMALL, **qd), 9)
+    assert len(algo.archive[algo.descriptor_names[0]]) < 4 * 9  # the cap cut it at least once
+    fresh = cls(DIM, **{**SMALL, "seed": 99}, **qd)
+    fresh.load_state_dict(json_npz_roundtrip(algo.state_dict()))
+    assert_same_future(algo, fresh, 8)
