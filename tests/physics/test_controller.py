@@ -147,4 +147,3 @@ def test_half_way_step_is_the_papers_T_over_2_by_default():
     assert small.half_step == 3 and WaypointController(np.zeros(2), np.ones(2), np.zeros(2), 7, 1, half_way=0.25).half_step == 1
     with pytest.raises(ValueError, match="half_way"):
         controller_for(KUKA_CLAW, SimConfig(half_way=1.0))
-
