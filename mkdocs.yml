@@ -22,6 +22,7 @@ nav:
       - Export and view: export.md
       - Robots, objects, packs: assets.md
       - The method: method.md
+      - Fidelity to the paper and qd_grasp: fidelity.md
       - MuJoCo backend: mujoco.md
       - PyBullet vs MuJoCo: mujoco-parity.md
       - Throughput: throughput.md
