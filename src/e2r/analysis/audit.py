@@ -21,10 +21,12 @@ carried        the share of the object's weight the hand carries (vertical conta
                after the hold (1.0 for a still, held object)
 squeeze        the largest contact force on the object after the hold, as a multiple of its weight
 kind           ``squeeze`` (it falls when the gripper opens) or ``hook/support`` (it stays up)
-pen_max_mm,    the deepest robot-object penetration, its maximum and 95th percentile over the
-pen_p95_mm     samples of the hold and of the 3 s frozen after it (mm)
+pen_max_mm,    the deepest hand-object penetration, its maximum and 95th percentile over the
+pen_p95_mm     samples of the hold (every control step) and of the 3 s frozen after it (every
+               physics step), mm
 flicker        physics steps of the frozen 3 s with no hand-object contact
-spin_max       the object's largest angular speed in the closed hand over the frozen 3 s (rad/s)
+spin_max       the object's largest angular speed in the closed hand over the hold and the frozen
+               3 s (rad/s)
                (the frozen test, the opening and the shake run with nothing asleep: MuJoCo's
                sleeping would freeze a still object and its contacts)
 frozen         still held after 3 s more, arm frozen and gripper closed
@@ -72,9 +74,9 @@ class _Watch:
         links, depth, _ = w.object_contacts()
         on_hand = np.isin(links, list(w.hand))
         self.depth.append(float(max(0.0, depth[on_hand].max())) if on_hand.any() else 0.0)
+        self.spin.append(float(np.linalg.norm(w.object_velocity()[1])))
         if frozen:
             self.no_hand += int(not on_hand.any())
-            self.spin.append(float(np.linalg.norm(w.object_velocity()[1])))
 
 
 def _state(world) -> dict:
