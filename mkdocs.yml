@@ -33,6 +33,7 @@ nav:
       - kuka_claw campaign report: results/campaign-kuka_claw/report.md
       - baxter_2f + gelatin_box campaign (MuJoCo): results/campaign-baxter_2f-gelatin_box/README.md
       - baxter_2f + gelatin_box report: results/campaign-baxter_2f-gelatin_box/report.md
+      - baxter_2f + gelatin_box replay: results/campaign-baxter_2f-gelatin_box/REPLAY.md
       - PyBullet spot-check: results/spotcheck-pybullet-baxter_2f-gelatin_box/README.md
       - PyBullet spot-check report: results/spotcheck-pybullet-baxter_2f-gelatin_box/report.md
       - Seeded robustness campaign: results/robustness-kuka_claw-seeded/README.md

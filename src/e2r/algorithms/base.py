@@ -64,7 +64,7 @@ class Algorithm:
     LATER_PARAMS: ClassVar[dict[str, Any]] = {}
     """Hyper-parameters added after e2r 0.1, with the default that gives the old behaviour: a run
     or checkpoint made before one existed holds it at this value (its ``config.json`` digest
-    leaves it out while it has it, so old runs resume; see :meth:`RunConfig.digest`)."""
+    leaves it out while it has it, so old runs resume; see :meth:`e2r.runs.run.RunConfig.digest`)."""
     RNG_NAMES: ClassVar[tuple[str, ...]] = ("init", "parents", "mutation", "archive", "selection")
 
     def __init__(
