@@ -49,13 +49,15 @@ from pathlib import Path
 
 import numpy as np
 
+from e2r.analysis.robustness import Settings
 from e2r.errors import E2RError
 
 FORMAT = "e2r.audit/1"
 FROZEN_S = 3.0
 """s: the frozen test's duration after the hold."""
-SHAKE_AMPLITUDE = 0.2
-"""rad: the wrist shake's amplitude (its period is set by the wrist joints' velocity limit)."""
+SHAKE_AMPLITUDE = Settings.shake_amplitude
+"""rad: the wrist shake's amplitude, robustness's ``shake`` one (0.2 rad); its period here is set by
+the wrist joints' velocity limit (:func:`shake_period`), not robustness's 2 s."""
 SHAKE_CYCLES = 2
 OPEN_WAIT_S = 1.0
 """s: how long the object is watched after the gripper opens."""
