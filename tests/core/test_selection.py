@@ -222,9 +222,13 @@ def test_success_archive():
     assert np.array_equal(b.genomes, a.genomes) and np.array_equal(b.outcomes.b1, a.outcomes.b1)
 
 
-def test_top_novel_equals_most_novel_with_ties_nan_and_inf():
-    from e2r.core.selection import top_novel
+def _sorted_reference(v: np.ndarray, n: int) -> np.ndarray:
+    """The contract of most_novel by a full stable sort (the implementation partitions first)."""
+    ok = np.nonzero(~np.isnan(v))[0]
+    return ok[np.argsort(-v[ok], kind="stable")][:max(n, 0)]
 
+
+def test_most_novel_is_a_stable_descending_sort_with_ties_nan_and_inf():
     rng = np.random.default_rng(7)
     for _ in range(300):
         size = int(rng.integers(0, 60))
@@ -232,5 +236,5 @@ def test_top_novel_equals_most_novel_with_ties_nan_and_inf():
         v[rng.random(size) < 0.2] = np.nan
         v[rng.random(size) < 0.05] = np.inf
         for n in (0, 1, 3, 10, 59, 100):
-            got, want = top_novel(v, n), most_novel(v, n)
+            got, want = most_novel(v, n), _sorted_reference(v, n)
             assert got.dtype == want.dtype and np.array_equal(got, want), (v, n)

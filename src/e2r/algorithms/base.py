@@ -55,8 +55,8 @@ class Algorithm:
             spawned from it. The global ``np.random`` is never used.
         mu: population size (initial population and survivors).
         lambda_: offspring per generation.
-        sigma: Gaussian mutation std per gene (genes span [-1, 1]). Provisional default 0.1,
-            pending a sweep.
+        sigma: Gaussian mutation std per gene (genes span [-1, 1]), default 0.1: the baselines' and
+            E2R's before its first success (E2R's own variances: docs/variance-sweep.md).
         indpb: per-gene mutation probability.
     """
 

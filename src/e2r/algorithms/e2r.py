@@ -11,7 +11,7 @@ import numpy as np
 from e2r.algorithms.base import OP_EXPLORE, OP_GAUSSIAN, OP_REFINE, NoveltyAlgorithm
 from e2r.core.novelty import GrowingKnn, eligible_rows, growing_novelty, multi_novelty
 from e2r.core.operators import explore_refine_sigmas, gaussian_mutation
-from e2r.core.selection import most_novel, top_novel
+from e2r.core.selection import most_novel
 from e2r.outcome import DEFAULT_ELIGIBILITY, DESCRIPTORS
 
 logger = logging.getLogger(__name__)
@@ -253,7 +253,7 @@ class E2R(NoveltyAlgorithm):
         while True:
             score = a.bound + b.bound
             score[exclude] = np.nan
-            cand = top_novel(score, 2 * n)
+            cand = most_novel(score, 2 * n)
             exact = a.fresh[cand] & b.fresh[cand]
             if exact[:n].all():
                 return cand[:n]

@@ -34,26 +34,17 @@ def refill(selected: np.ndarray, n: int, n_pool: int, rng: np.random.Generator) 
 
 def most_novel(novelty: np.ndarray, n: int) -> np.ndarray:
     """Indices of the (at most) ``n`` highest novelties, descending; NaN never selected; ties go to
-    the lower index."""
-    novelty = np.asarray(novelty, dtype=np.float64)
-    ok = np.nonzero(~np.isnan(novelty))[0]
-    order = ok[np.argsort(-novelty[ok], kind="stable")]
-    return order[:n]
-
-
-def top_novel(novelty: np.ndarray, n: int) -> np.ndarray:
-    """:func:`most_novel` (same indices, same order) in O(N + c log c) instead of O(N log N):
-    a partition finds the n-th highest value, only the c candidates at or above it are sorted."""
+    the lower index. O(N + c log c): a partition finds the n-th highest value and only the c
+    candidates at or above it are sorted (the same indices and order as a full stable sort)."""
     novelty = np.asarray(novelty, dtype=np.float64)
     ok = np.nonzero(~np.isnan(novelty))[0]
     if n <= 0:
         return ok[:0]
-    if len(ok) <= n:
-        return most_novel(novelty, n)
-    values = novelty[ok]
-    nth = np.partition(values, len(values) - n)[len(values) - n]  # the n-th highest
-    cand = ok[values >= nth]  # ascending index, ties at the n-th value included
-    return cand[np.argsort(-novelty[cand], kind="stable")][:n]
+    if len(ok) > n:
+        values = novelty[ok]
+        nth = np.partition(values, len(values) - n)[len(values) - n]  # the n-th highest
+        ok = ok[values >= nth]  # ascending index, ties at the n-th value included
+    return ok[np.argsort(-novelty[ok], kind="stable")][:n]
 
 
 def multi_bc_select(novelty: Mapping[str, np.ndarray], n: int, rng: np.random.Generator) -> np.ndarray:
