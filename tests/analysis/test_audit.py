@@ -150,3 +150,26 @@ def test_totals_in_the_campaign_report(tmp_path):
                                                       "squeeze": 2, "pen_over_5mm": 2, "spin_over_2": 1, "other": 2}
     md = (tmp_path / "report.md").read_text()
     assert "### Grasp audit (e2r audit)" in md and "| pb_mug | E2R | 2 | 4 | 3 | 2 | 1 | 2 | 2 | 1 | 2 (mujoco) |" in md
+
+
+def test_audit_of_a_pybullet_run(tmp_path):
+    """The same audit on a PyBullet run: its stored Baxter grasp of the gelatin box, held by the
+    fingers alone and carried by them, without the transfer column."""
+    with np.load(FIXTURES / "baxter_2f_grasps.npz") as f:
+        grasps = f["gelatin_box_success"][:1]
+    task = make_task("baxter_2f", "gelatin_box")
+    out = task.evaluate(grasps)
+    assert out.success.all()
+    d = tmp_path / "run"
+    d.mkdir()
+    arch = SuccessArchive(grasps.shape[1])
+    arch.add(grasps, out, np.arange(1), np.zeros(1, np.int64))
+    run = {"robot": "baxter_2f", "object": "gelatin_box", "algo": "e2r", "seed": 0}
+    (d / "config.json").write_text(json.dumps({"run": run, "task": task.describe()}))
+    save_repertoire(d, arch, meta={**run, "genome_dim": task.genome_dim, "episode_steps": task.episode_steps})
+    task.close()
+    doc = audit(d, sim="none")
+    (row,) = doc["rows"]
+    assert doc["backend"] == "pybullet" and row["reproduced"] and row["reason"] == "ok" and row["other"] is None
+    assert set(map(int, row["links"].split())) <= {7, 8} and row["carried"] == pytest.approx(1.0, abs=0.05)
+    assert row["frozen"] and row["kind"] == "squeeze" and row["lift_mm"] > 20.0
