@@ -224,7 +224,7 @@ def test_dask_local_cluster_is_bit_identical_to_serial(mj_claw):
 
     from e2r.runs.executors import DaskExecutor, SerialExecutor
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "runs"))
     from test_executors import assert_same
 
     g = np.random.default_rng(11).uniform(-1, 1, (5, mj_claw.genome_dim))
@@ -242,7 +242,7 @@ def test_e2r_resume_is_exact_on_mujoco(tmp_path):
 
     from e2r.runs.run import RunConfig, run
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "runs"))
     from test_run_resume import assert_same_run
 
     cfg = RunConfig(algo="e2r", budget=4 + 4 * 2, seed=0, sim="mujoco", params={"mu": 4, "lambda_": 4})
