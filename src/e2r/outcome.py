@@ -84,6 +84,15 @@ def canonical_quaternion(q: np.ndarray) -> np.ndarray:
     return np.where(lead < 0.0, -q, q)
 
 
+def quat_matrix(q) -> np.ndarray:
+    """The rotation matrix (3, 3) of a unit quaternion (x, y, z, w), the order every quaternion of
+    e2r uses (PyBullet's; MuJoCo's (w, x, y, z) is converted where it is read)."""
+    x, y, z, w = (float(v) for v in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 @dataclass
 class Outcomes:
     """Outcome of ``n`` rollouts. Arrays are indexed by rollout; see the module docstring.

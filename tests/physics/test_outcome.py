@@ -69,3 +69,17 @@ def test_apply_eligibility_blanks_ineligible_rows_and_rows_round_trip():
     row = out.row(1)
     assert row["b2"] is None and row["b1"] == [3.0, 4.0, 5.0] and row["b4"] == [3.0, 4.0, 5.0]
     assert row["t_touch"] is None
+
+
+def test_quat_matrix_by_hand():
+    """90 degrees about z: x -> y, y -> -x; the identity; and orthonormal for a random unit quaternion."""
+    import math
+
+    from e2r.outcome import quat_matrix
+
+    s = math.sqrt(0.5)
+    assert np.allclose(quat_matrix([0, 0, s, s]), [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    assert np.array_equal(quat_matrix([0, 0, 0, 1]), np.eye(3))
+    q = np.random.default_rng(0).normal(size=4)
+    R = quat_matrix(q / np.linalg.norm(q))
+    assert np.allclose(R @ R.T, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)

@@ -108,15 +108,10 @@ def load_runs(d: Path, robot: str | None = None, obj: str | None = None) -> list
 
 # ------------------------------------------------------------------------------------------------
 # geometry
-def _quat_matrix(q) -> np.ndarray:
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 def _transform(v: np.ndarray, pose) -> np.ndarray:
-    return v @ _quat_matrix(pose[3:]).T + np.asarray(pose[:3])
+    from e2r.outcome import quat_matrix
+
+    return v @ quat_matrix(pose[3:]).T + np.asarray(pose[:3])
 
 
 def _box(dims) -> tuple[np.ndarray, np.ndarray]:
@@ -279,8 +274,8 @@ def build_view(d: str | os.PathLike, out: str | os.PathLike | None = None, anima
     from e2r.export import check_output
     from e2r.export.robustness import robustness_scores
     from e2r.export.trajectory import drawing_world, link_frames, record_grasp
-    from e2r.runs.rundir import warn_if_other_system
     from e2r.physics.task import make_task
+    from e2r.runs.rundir import warn_if_other_system
 
     _, get_plotlyjs = _plotly()
     d = Path(d)

@@ -9,6 +9,7 @@ import numpy as np
 
 from e2r.assets.specs import ObjectSpec, RobotSpec, SimConfig
 from e2r.errors import AssetError, E2RError
+from e2r.outcome import quat_matrix
 from e2r.physics.base import SELF_COLLISION_DEPTH, PhysicsWorld, hand_links
 from e2r.physics.mujoco.scene import check_collision_meshes, read_scene
 from e2r.physics.mujoco.settings import SETTINGS, MuJoCoSettings, mujoco_version
@@ -91,7 +92,7 @@ class MuJoCoWorld(PhysicsWorld):
         m.dof_damping[self._obj_dadr + 3:self._obj_dadr + 6] = st.link_damping * m.body_inertia[self._obj_body]
         ip, iq = scene.obj_inertial  # object model frame <- inertial frame
         self._obj_ipos = np.array(ip)
-        self._obj_irot = _quat_xyzw_to_mat(iq)
+        self._obj_irot = quat_matrix(iq)
         self._nominal = (m.body_mass[self._obj_body].copy(), m.body_inertia[self._obj_body].copy(),
                          m.geom_friction.copy(), m.dof_damping.copy())
         self._perturbed = False
@@ -430,10 +431,3 @@ for _pc in range(32):
 def _wxyz_to_xyzw(q) -> np.ndarray:
     q = np.asarray(q, float)
     return q[[1, 2, 3, 0]]
-
-
-def _quat_xyzw_to_mat(q) -> np.ndarray:
-    x, y, z, w = (float(v) for v in q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
