@@ -11,7 +11,8 @@ robot links touching the object at T and the reason.
 
     python benchmarks/success_rule.py [FOLDER ...] [--sample N] [--seed S]
 
-Prints CPU seconds per rollout and the peak resident memory.
+Prints CPU seconds per rollout, the CPU of the rule-2 re-runs against the rule-1 re-runs of the
+same genomes (measured in this run, where both are made), and the peak resident memory.
 """
 
 from __future__ import annotations
@@ -45,14 +46,14 @@ def main(argv: list[str] | None = None) -> int:
     if a.sample is not None and a.sample < 1:
         print("success_rule.py: --sample N needs N >= 1", file=sys.stderr)
         return 2
-    from e2r.analysis.audit import _run
+    from e2r.analysis.audit import explain_rollout
     from e2r.errors import E2RError
     from e2r.physics.task import make_task
     from e2r.runs.repertoire import load_repertoire
     from e2r.runs.rundir import read_run
 
     tasks: dict = {}
-    total = {"stored": 0, "rule1": 0, "rule2": 0, "lost": []}
+    total = {"stored": 0, "rule1": 0, "rule2": 0, "lost": [], "cpu1": 0.0, "cpu2": 0.0}
     cpu0, n_roll = time.process_time(), 0
     for folder in map(Path, a.folders):
         if not folder.is_dir():
@@ -72,7 +73,9 @@ def main(argv: list[str] | None = None) -> int:
                 tasks[key] = make_task(rec.robot, rec.object, backend=rec.backend)
             w = tasks[key].world
             g = rep.genome[idx]
+            c0 = time.process_time()
             rule2 = w.evaluate(g).success
+            c2 = time.process_time() - c0
             n_roll += len(g)
             now = tasks[key].describe()
             same = all(rec.task.get(k, 1 if k == "physics_revision" else None) == now[k]
@@ -82,13 +85,16 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 hand, w.hand = w.hand, ALL_LINKS
                 try:
+                    c0 = time.process_time()
                     rule1 = w.evaluate(g).success
+                    total["cpu1"] += time.process_time() - c0
+                    total["cpu2"] += c2  # the same genomes under both rules, alternating per run
                 finally:
                     w.hand = hand
                 n_roll += len(g)
             lost = []
             for i in np.flatnonzero(rule1 & ~rule2):
-                out, at_T, _ = _run(w, g[i])
+                out, at_T, _ = explain_rollout(w, g[i])
                 lost.append({"index": int(idx[i]), "links_at_T": at_T["links"] if at_T else None,
                              "hand": sorted(w.hand), "success_now": bool(out.success[0])})
                 n_roll += 1
@@ -106,7 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps({"total_stored": total["stored"], "rule1_now": total["rule1"], "rule2_now": total["rule2"],
                       "lost_to_rule2": total["lost"], "rollouts": n_roll,
-                      "cpu_s_per_rollout": round(cpu / max(n_roll, 1), 4), "peak_rss_mib": round(peak, 1)}))
+                      "cpu_s_per_rollout": round(cpu / max(n_roll, 1), 4),
+                      "rule2_vs_rule1_cpu": round(total["cpu2"] / total["cpu1"], 3) if total["cpu1"] else None,
+                      "peak_rss_mib": round(peak, 1)}))
     return 0
 
 

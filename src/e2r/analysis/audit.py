@@ -45,6 +45,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -70,11 +71,12 @@ class _Watch:
 
     def __init__(self, world) -> None:
         self.world, self.depth, self.no_hand, self.spin = world, [], 0, []
+        self.hand = np.array(sorted(world.hand), np.int64)
 
     def sample(self, frozen: bool) -> None:
         w = self.world
         links, depth, _ = w.object_contacts()
-        on_hand = np.isin(links, list(w.hand))
+        on_hand = np.isin(links, self.hand)
         self.depth.append(float(max(0.0, depth[on_hand].max())) if on_hand.any() else 0.0)
         self.spin.append(float(np.linalg.norm(w.object_velocity()[1])))
         if frozen:
@@ -107,7 +109,7 @@ def _reason(out, at_T: dict | None, pairs: list | None = None) -> str:
     return "not lifted"
 
 
-def _run(world, genome: np.ndarray, watch: _Watch | None = None):
+def explain_rollout(world, genome: np.ndarray, watch: _Watch | None = None):
     """Roll ``genome`` out; returns the 1-row Outcomes, the rule's view at T and the reason it is not
     a success (``ok`` when it is); the watch is sampled during the hold."""
     T = world.controller.T
@@ -136,14 +138,14 @@ def audit_grasp(world, genome: np.ndarray, other=None) -> dict:
     of another backend, or None) for the transfer column."""
     row: dict = {}
     watch = _Watch(world)
-    out, _, row["reason"] = _run(world, genome, watch)
+    out, _, row["reason"] = explain_rollout(world, genome, watch)
     row["reproduced"] = bool(out.success[0])
     if row["reproduced"]:
         row["lift_mm"] = round(1000 * world.lift(), 1)
         links, _, force = world.object_contacts()
         weight = world.object_dynamics()[0] * float(np.linalg.norm(world.sim.gravity))
         row["links"] = " ".join(str(x) for x in sorted(set(links.tolist())))
-        hand = np.isin(links, list(world.hand))
+        hand = np.isin(links, watch.hand)
         row["carried"] = round(float(force[hand, 2].sum()) / weight, 3)
         row["squeeze"] = round(float(np.linalg.norm(force, axis=1).max(initial=0.0)) / weight, 2)
         with world.awake():  # a backend's sleeping would make a still object read 0 rad/s and no contact change
@@ -156,7 +158,7 @@ def audit_grasp(world, genome: np.ndarray, other=None) -> dict:
         row["pen_p95_mm"] = round(1000 * float(np.percentile(watch.depth, 95)) if watch.depth else 0.0, 2)
         row["flicker"] = watch.no_hand
         row["spin_max"] = round(max(watch.spin, default=0.0), 3)
-        out2, _, _ = _run(world, genome)
+        out2, _, _ = explain_rollout(world, genome)
         with world.awake():
             row["shake"] = bool(out2.success[0]) and world.shake(SHAKE_AMPLITUDE, shake_period(world.robot_spec),
                                                                  SHAKE_CYCLES, 0.0, 0.0, np.zeros((0, 3)))
@@ -164,7 +166,7 @@ def audit_grasp(world, genome: np.ndarray, other=None) -> dict:
         row.update(lift_mm=None, links="", carried=None, squeeze=None, kind="", pen_max_mm=None, pen_p95_mm=None, flicker=None,
                    spin_max=None, frozen=False, shake=False)
     if other is not None:
-        o, _, reason = _run(other, genome)
+        o, _, reason = explain_rollout(other, genome)
         row["other"], row["other_reason"] = bool(o.success[0]), reason
     else:
         row["other"], row["other_reason"] = None, ""
@@ -237,29 +239,26 @@ def audit(run_dir: str | Path, sample: int | None = None, seed: int = 0, sim: st
         grasps = np.arange(n)
     task = make_task(record.robot, record.object, backend=record.backend)
     other = None if other_name is None else make_task(record.robot, record.object, backend=other_name)
-    stale = warn_if_other_system(run_dir, task.describe(), "its successes are")
+    described = task.describe()
+    stale = warn_if_other_system(run_dir, described, "its successes are")
     rows = []
     try:
         for k, g in enumerate(grasps):
             row = {"grasp": int(g), **audit_grasp(task.world, rep.genome[g], None if other is None else other.world)}
             rows.append(row)
             if progress:
-                import sys
-
                 print(f"\raudit {k + 1}/{len(grasps)}", end="", file=sys.stderr, flush=True)
     finally:
         task.close()
         if other is not None:
             other.close()
     if progress:
-        import sys
-
         print(file=sys.stderr)
     from e2r.runs.storage import write_json
 
     doc = {"format": FORMAT, "run": str(run_dir), "robot": record.robot, "object": record.object,
            "backend": record.backend, "other_backend": other_name, "sample": sample, "seed": seed,
-           "system": {k: task.describe()[k] for k in ("backend_version", "physics_revision", "success_rule")},
+           "system": {k: described[k] for k in ("backend_version", "physics_revision", "success_rule")},
            "stale": stale is not None, "totals": totals(rows), "rows": rows}
     write_json(out_json, doc)
     with open(out_csv, "w", newline="") as f:
@@ -284,4 +283,4 @@ def load_audit(run_dir: str | Path) -> dict | None:
     return doc
 
 
-__all__ = ["COLUMNS", "FORMAT", "audit", "audit_grasp", "load_audit", "shake_period", "totals"]
+__all__ = ["COLUMNS", "FORMAT", "audit", "audit_grasp", "explain_rollout", "load_audit", "shake_period", "totals"]

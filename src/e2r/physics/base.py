@@ -288,7 +288,7 @@ class PhysicsWorld(ABC):
 
     def lifted(self) -> bool:
         """The object's centre is at least the pack's ``success.lift_height`` above its resting height."""
-        return self.object_position()[2] - self._rest_z >= self.robot_spec.success.lift_height
+        return self.lift() >= self.robot_spec.success.lift_height
 
     def held(self) -> bool:
         """The object is held by the hand (success rule revision 2, :data:`SUCCESS_RULE`): it touches

@@ -249,10 +249,11 @@ class PyBulletWorld(PhysicsWorld):
 
     # ------------------------------------------------------------------------------------------
     # queries
-    def _self_collision(self) -> bool:
-        """True when two monitored robot links penetrate (AABB prefilter, then exact query)."""
+    def _colliding_pairs(self):
+        """The monitored robot link pairs (a, b) that penetrate, in pair order, found lazily (AABB
+        prefilter, then exact query): the one definition of a self-collision on this backend."""
         if not len(self._pairs):
-            return False
+            return
         c, body = self.cid, self.robot
         get_aabb, closest, depth = pb.getAABB, pb.getClosestPoints, -SELF_COLLISION_DEPTH
         boxes = [get_aabb(body, link, physicsClientId=c) for link in self._pair_links_py]  # ((lo), (hi)) each
@@ -261,13 +262,14 @@ class PyBulletWorld(PhysicsWorld):
             if (alo[0] <= bhi[0] and blo[0] <= ahi[0] and alo[1] <= bhi[1] and blo[1] <= ahi[1]
                     and alo[2] <= bhi[2] and blo[2] <= ahi[2]):  # AABBs overlap: exact query, in pair order
                 if closest(body, body, depth, la, lb, physicsClientId=c):  # only points deeper than 1 mm
-                    return True
-        return False
+                    yield la, lb
+
+    def _self_collision(self) -> bool:
+        """True when two monitored robot links penetrate (the first pair found ends the scan)."""
+        return next(self._colliding_pairs(), None) is not None
 
     def self_collision_links(self) -> list[tuple[int, int]]:
-        c, body, depth = self.cid, self.robot, -SELF_COLLISION_DEPTH
-        return [(la, lb) for _, _, la, lb in self._pair_list_py
-                if pb.getClosestPoints(body, body, depth, la, lb, physicsClientId=c)]
+        return list(self._colliding_pairs())
 
     def _to_object_frame(self, point_world) -> np.ndarray:
         """World point -> object model frame (metres)."""

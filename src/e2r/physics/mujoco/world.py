@@ -153,7 +153,7 @@ class MuJoCoWorld(PhysicsWorld):
             flags = int(np.bitwise_or.reduce(_FLAG_OF_PAIR[pc]))
             if flags & _F_ROBOT_ROBOT:  # the self-collision pairs' (inactive) contacts
                 flags &= ~_F_ROBOT_ROBOT
-                if (con.dist[(pc & (OBJECT | TABLE | PLANE)) == 0] < -SELF_COLLISION_DEPTH).any():
+                if _self_rows(pc, con.dist).any():
                     flags |= _F_SELF
         self._scan_key, self._scan_flags = self._nstep, flags
         return flags
@@ -248,23 +248,26 @@ class MuJoCoWorld(PhysicsWorld):
             f = self._flags()
         return f
 
-    def object_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _robot_object_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows of ``d.contact`` between a robot geom and the object (m,), the robot link of each
+        (m,), and whether the object is the contact's second geom (m,) bool."""
         if not self._flags() & _F_ROBOT_OBJ:
-            return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
-        m, d = self.m, self.d
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, bool)
         rows = np.flatnonzero((self._pc & (ROBOT | OBJECT)) == (ROBOT | OBJECT))
-        links, depth, force = [], [], []
+        g = self.d.contact.geom[rows]
+        obj_second = self._gcode[g[:, 1]] == OBJECT
+        return rows, np.where(obj_second, self._glink[g[:, 0]], self._glink[g[:, 1]]), obj_second
+
+    def object_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        m, d = self.m, self.d
+        rows, links, obj_second = self._robot_object_contacts()
+        force = np.zeros((len(rows), 3))
         f6 = np.zeros(6)
-        for i in rows:
-            g1, g2 = (int(x) for x in d.contact.geom[i])
+        for k, i in enumerate(rows):
             mujoco.mj_contactForce(m, d, int(i), f6)
-            frame = d.contact.frame[i].reshape(3, 3)
-            f = frame.T @ f6[:3]  # world frame: the force of geom1 on geom2
-            obj_second = self._gcode[g2] == OBJECT
-            links.append(int(self._glink[g1 if obj_second else g2]))
-            depth.append(-float(d.contact.dist[i]))
-            force.append(f if obj_second else -f)
-        return np.array(links, np.int64), np.array(depth), np.array(force).reshape(-1, 3)
+            f = d.contact.frame[i].reshape(3, 3).T @ f6[:3]  # world frame: the force of geom1 on geom2
+            force[k] = f if obj_second[k] else -f
+        return links.astype(np.int64), -d.contact.dist[rows].astype(np.float64), force
 
     def object_velocity(self) -> tuple[np.ndarray, np.ndarray]:
         v = np.zeros(6)
@@ -290,12 +293,7 @@ class MuJoCoWorld(PhysicsWorld):
             m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 
     def object_robot_links(self) -> frozenset[int]:
-        if not self._flags() & _F_ROBOT_OBJ:
-            return frozenset()
-        geom = self.d.contact.geom
-        rows = np.flatnonzero((self._pc & (ROBOT | OBJECT)) == (ROBOT | OBJECT))
-        g = geom[rows]
-        return frozenset(int(x) for x in np.where(self._gcode[g[:, 0]] == OBJECT, self._glink[g[:, 1]], self._glink[g[:, 0]]))
+        return frozenset(int(x) for x in self._robot_object_contacts()[1])
 
     def object_supported(self) -> bool:
         return bool(self._support() & (_F_OBJ_TABLE | _F_OBJ_PLANE))
@@ -313,7 +311,7 @@ class MuJoCoWorld(PhysicsWorld):
         if not self._flags() & _F_SELF:
             return []
         con = self.d.contact
-        rows = np.flatnonzero(((self._pc & (OBJECT | TABLE | PLANE)) == 0) & (con.dist < -SELF_COLLISION_DEPTH))
+        rows = np.flatnonzero(_self_rows(self._pc, con.dist))
         pairs = (tuple(sorted((int(self._glink[con.geom[i, 0]]), int(self._glink[con.geom[i, 1]])))) for i in rows)
         return list(dict.fromkeys(pairs))
 
@@ -426,6 +424,12 @@ for _pc in range(32):
             _FLAG_OF_PAIR[_pc] |= _bit
     if _pc & ROBOT and not _pc & (OBJECT | TABLE | PLANE):
         _FLAG_OF_PAIR[_pc] |= _F_ROBOT_ROBOT
+
+
+def _self_rows(pc: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """(ncon,) bool: the contacts between two robot links (pair classes ``pc``, no object, table or
+    floor in them) deeper than :data:`SELF_COLLISION_DEPTH`: a self-collision."""
+    return ((pc & (OBJECT | TABLE | PLANE)) == 0) & (dist < -SELF_COLLISION_DEPTH)
 
 
 def _wxyz_to_xyzw(q) -> np.ndarray:
