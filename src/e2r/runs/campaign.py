@@ -195,15 +195,11 @@ CAMPAIGN_FILES = ("campaign.json", "runs", "report.md", "report.json", "runs.csv
 """What e2r writes at the top of a campaign directory (and ``fig*.png``)."""
 
 
-def _shown_names(names: list[str]) -> str:
-    return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
-
-
 def check_campaign_dir(c: Campaign, out: Path, force: bool = False) -> None:
     """Refuse, touching nothing, the rules of ``e2r run --out``: ``out`` or a path where a cell's run
     goes that is a file; without ``force``, an ``out`` without ``campaign.json`` that holds other
     files than a campaign's, and a cell folder holding files that are not e2r's."""
-    from e2r.runs.run import OWN_FILES
+    from e2r.runs.run import foreign_files, shown_names
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -213,7 +209,7 @@ def check_campaign_dir(c: Campaign, out: Path, force: bool = False) -> None:
                        and not (p.name.startswith("fig") and p.name.endswith(".png")))
         if names:
             raise E2RError(f"--out {out} is a non-empty folder that is not an e2r campaign (it holds "
-                           f"{_shown_names(names)}); choose a new or empty folder, or add --force to write the "
+                           f"{shown_names(names)}); choose a new or empty folder, or add --force to write the "
                            "campaign into it (other files are kept)")
     for robot, obj, algo, seed in c.cells():
         d = run_dir(out, robot, obj, algo, seed)
@@ -225,9 +221,9 @@ def check_campaign_dir(c: Campaign, out: Path, force: bool = False) -> None:
                 raise E2RError(f"{p} is a file where the campaign puts the run {name}; move it away or choose "
                                "another --out")
         if d.is_dir() and not force:
-            foreign = sorted(q.name for q in d.iterdir() if q.name not in OWN_FILES and not q.name.endswith(".tmp"))
+            foreign = foreign_files(d)
             if foreign:
-                raise E2RError(f"the run folder {d} holds files that are not e2r's ({_shown_names(foreign)}); move "
+                raise E2RError(f"the run folder {d} holds files that are not e2r's ({shown_names(foreign)}); move "
                                "them away, or add --force to run into it (other files are kept)")
 
 

@@ -299,6 +299,16 @@ OWN_FILES = (*RUN_FILES, "stderr.log", "failed.json")
 """Files e2r writes into a run directory (``stderr.log``, ``failed.json``: by ``e2r compare``)."""
 
 
+def foreign_files(folder: Path) -> list[str]:
+    """Names in ``folder`` that are not e2r's own run files (:data:`OWN_FILES`, ``*.tmp``), sorted."""
+    return sorted(p.name for p in folder.iterdir() if p.name not in OWN_FILES and not p.name.endswith(".tmp"))
+
+
+def shown_names(names: list[str]) -> str:
+    """The first three of ``names`` for a message, then ``...``."""
+    return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+
+
 def check_dir(out: Path, resume: bool, force: bool) -> None:
     """Refuse to clobber, touching nothing: a DIR holding a run (any run file but the logs) needs
     ``resume`` or ``force``; a non-empty DIR that is not a run needs ``force``."""
@@ -313,13 +323,13 @@ def check_dir(out: Path, resume: bool, force: bool) -> None:
         raise E2RError(f"{out} already holds a run; use --resume {out} to continue it or --force to overwrite it")
     if out.is_dir() and not force:
         try:
-            foreign = sorted(p.name for p in out.iterdir() if p.name not in OWN_FILES and not p.name.endswith(".tmp"))
+            foreign = foreign_files(out)
         except OSError as exc:
             raise E2RError(f"cannot read --out {out} ({exc.strerror}); choose another --out") from None
         if foreign:
-            shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
-            raise E2RError(f"--out {out} is a non-empty folder that is not an e2r run (it holds {shown}); choose a new "
-                           "or empty folder, or add --force to write the run into it (other files are kept)")
+            raise E2RError(f"--out {out} is a non-empty folder that is not an e2r run (it holds "
+                           f"{shown_names(foreign)}); choose a new or empty folder, or add --force to write the run "
+                           "into it (other files are kept)")
 
 
 def prepare_dir(out: Path, resume: bool, force: bool) -> None:
